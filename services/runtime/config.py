@@ -1,0 +1,150 @@
+"""The one configuration every service reads: ``defaults.yaml`` beside this file, then a user file.
+
+``defaults.yaml`` is the single place defaults live (with the reason for each); the models below only
+give the fields their types and ranges, so a typo or a wrong unit in a user file is an error naming the
+key, not a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+DEFAULTS_FILE = Path(__file__).with_name("defaults.yaml")
+
+Pos = Field(gt=0, allow_inf_nan=False)
+NonNeg = Field(ge=0, allow_inf_nan=False)
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotConfig(_Section):
+    diameter: float = Pos
+    max_linear: float = Pos
+    min_linear: float = Field(le=0, allow_inf_nan=False)
+    max_angular: float = Pos
+    max_linear_accel: float = Pos
+    max_angular_accel: float = Pos
+
+    @property
+    def radius(self) -> float:
+        return self.diameter / 2.0
+
+
+class MotorBridgeConfig(_Section):
+    watchdog: float = Pos
+    backend: Literal["sim", "p2os"]
+
+
+class LocalMapConfig(_Section):
+    resolution: float = Pos
+    size: float = Pos
+    memory: float = Pos
+    clear_margin: float = NonNeg
+    odom_wait: float = NonNeg
+
+
+class BehaviorConfig(_Section):
+    controller: Literal["kang2008", "dwa"]
+    lookahead: float = Pos
+    front_trigger: float = Pos
+    front_width: float = Pos
+    stop_distance: float = NonNeg
+    slow_distance: float = Pos
+    heading_gain: float = Pos
+    turn_in_place: float = Pos
+    k1: float = NonNeg
+    k2: float = NonNeg
+    k3: float = NonNeg
+    cluster_distance: float = Pos
+    safety_margin: float = NonNeg
+    cfm_threshold: float = Pos
+    hysteresis_cycles: int = Field(ge=1)
+    replan_timeout: float = Pos
+    wait_retry: float = Pos
+
+
+class PlannerConfig(_Section):
+    resolution: float = Pos
+    inflation_margin: float = NonNeg
+    cost_distance: float = NonNeg
+    cost_weight: float = NonNeg
+    replan_memory: float = Pos
+
+
+class SimConfig(_Section):
+    physics_rate: float = Pos
+    lockstep_timeout: float = Pos
+
+
+class NavConfig(_Section):
+    robot: RobotConfig
+    motor_bridge: MotorBridgeConfig
+    local_map: LocalMapConfig
+    behavior: BehaviorConfig
+    planner: PlannerConfig
+    sim: SimConfig
+
+
+class ConfigError(ValueError):
+    pass
+
+
+def _merge(base: dict, over: dict, where: str = "") -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(base.get(key), dict):
+            out[key] = _merge(base[key], value, f"{where}{key}.")
+        else:
+            out[key] = value
+    return out
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except OSError as exc:
+        raise ConfigError(f"config {path}: cannot read ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config {path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"config {path}: top level must be a mapping of sections")
+    return data
+
+
+def parse_override(text: str) -> dict:
+    """``behavior.k1=2.0`` -> ``{"behavior": {"k1": 2.0}}`` (the value is read as YAML)."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected SECTION.KEY=VALUE")
+    dotted, raw = text.split("=", 1)
+    value: Any = yaml.safe_load(raw)
+    for part in reversed(dotted.strip().split(".")):
+        value = {part: value}
+    return value
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: list[str] | tuple[str, ...] = ()) -> NavConfig:
+    data = _read_yaml(DEFAULTS_FILE)
+    source = str(DEFAULTS_FILE)
+    path = path or os.environ.get("ZENAV_CONFIG") or None
+    if path:
+        data = _merge(data, _read_yaml(Path(path)))
+        source = str(path)
+    for item in overrides:
+        data = _merge(data, parse_override(item))
+    try:
+        return NavConfig.model_validate(data)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"config {source}: {where}: {first['msg']}") from None
+
+
+def config_as_dict(cfg: NavConfig) -> dict:
+    return cfg.model_dump()

@@ -1,0 +1,53 @@
+# zenav configuration: every gain, threshold and limit, read the same way by every service.
+#
+# Services load this file, then the file given with --config (or ZENAV_CONFIG) on top of it: a user file
+# only needs the keys it changes. Units are SI (m, s, rad). `zenav config` prints the merged result.
+
+robot:
+  diameter: 0.5               # m; the paper's Pioneer DX2 is treated as a 0.5 m circle
+  max_linear: 0.5             # m/s forward limit (the paper's robot; MRPB's DWA uses 0.55)
+  min_linear: 0.0             # m/s; 0 = the robot never drives backwards on its own
+  max_angular: 1.5            # rad/s
+  max_linear_accel: 1.0       # m/s^2, enforced by motor_bridge
+  max_angular_accel: 3.0      # rad/s^2, enforced by motor_bridge
+
+motor_bridge:
+  watchdog: 0.5               # s without cmd_vel (by base/state stamps) before the base is stopped
+  backend: sim                # sim = publish base/cmd for sensor_sim; p2os = a Pioneer over serial/TCP
+
+local_map:
+  resolution: 0.05            # m; points are snapped to this grid (the paper's "few cm")
+  size: 8.0                   # m; side of the square window around the robot
+  memory: 4.0                 # s; points not re-seen by the laser fade after this long
+  clear_margin: 0.10          # m; a point is seen through when a beam passes it by this much farther
+  odom_wait: 0.5              # s (by stamps) to wait for odometry at a scan's stamp before using the latest
+
+behavior:
+  controller: kang2008        # kang2008 = the paper's five-behavior selector; dwa = the baseline
+  lookahead: 0.8              # m along the global path for GTM's target point
+  front_trigger: 2.0          # m; a front obstacle closer than this starts FSTM (paper: 2 m)
+  front_width: 0.6            # m; corridor width ahead used to measure the front distance
+  stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here
+  slow_distance: 1.0          # m between the robot's edge and the obstacle ahead: full speed beyond
+  heading_gain: 2.0           # w = gain * heading error, clipped to max_angular
+  turn_in_place: 1.0          # rad; heading errors above this turn on the spot before driving
+  k1: 1.0                     # FSTM cost weight: |theta_goal - theta_gap|
+  k2: 0.5                     # FSTM cost weight: |theta_gap - 90 deg| (prefer straight ahead)
+  k3: 0.3                     # FSTM cost weight: |theta_gap - theta_previous| (keep the choice)
+  cluster_distance: 0.55      # m; points closer than this share a cluster (robot diameter + 5 cm)
+  safety_margin: 0.05         # m added to the robot radius for path clearance checks
+  cfm_threshold: 0.45         # m from the robot's centre to a lateral obstacle that starts CFM
+  hysteresis_cycles: 3        # cycles a new module must be wanted before the selector switches
+  replan_timeout: 1.0         # s to wait for planner/replan
+  wait_retry: 1.0             # s between WM's checks for a gap or a path
+
+planner:
+  resolution: 0.05            # m per cell of the planner's grid for primitive worlds
+  inflation_margin: 0.05      # m added to the robot radius: cells nearer than that are blocked
+  cost_distance: 0.6          # m from obstacles over which a distance cost is added (inflation layer)
+  cost_weight: 2.0            # extra cost per cell at the inflated edge, falling linearly to 0
+  replan_memory: 20.0         # s that obstacles registered by PRM stay in the replan layer
+
+sim:
+  physics_rate: 50.0          # Hz; integration and collision checks of the virtual base
+  lockstep_timeout: 2.0       # wall s to wait for the base/cmd answering a scan before stepping anyway

@@ -1,0 +1,316 @@
+"""The runtime every zenav service runs on: one Zenoh session, typed pub/sub, liveliness, clean shutdown.
+
+Threading model: Zenoh delivers samples on its own threads, and a slow callback there stalls the session's
+other subscribers. So the Zenoh callback only decodes and enqueues; the service's handlers all run on the
+main thread, one at a time, in arrival order (``Node.spin``). Service cores therefore need no locks, and
+a query (``Node.query``) may block the main thread without stalling delivery.
+
+Bad messages are counted per key and dropped; a warning is logged at most once per key per interval.
+SIGINT/SIGTERM set a flag (not an Event, see DESIGN 8); ``spin`` returns within 0.1 s and the session is
+closed in ``finally``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import itertools
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import zenoh
+
+from schemas import Keys, Message, MessageError, robot_namespace
+
+from .config import ConfigError, NavConfig, load_config
+from .zconfig import ZenohOptions, add_zenoh_args, zenoh_options
+
+M = TypeVar("M", bound=Message)
+log = logging.getLogger("zenav.runtime")
+
+BAD_MESSAGE_LOG_INTERVAL = 5.0  # s between warnings about bad messages on one key
+SPIN_TICK = 0.1                 # s: longest the main loop sleeps before checking the stop flag
+MSGPACK = zenoh.Encoding("application/msgpack")
+
+
+def setup_logging(level: str = "INFO") -> None:
+    logging.basicConfig(
+        stream=sys.stderr,
+        level=getattr(logging, level.upper(), logging.INFO),
+        format="%(asctime)s %(levelname)-5s %(name)s: %(message)s",
+        datefmt="%H:%M:%S",
+        force=True,
+    )
+
+
+def add_common_args(parser: argparse.ArgumentParser) -> None:
+    """Flags every service takes: zenoh session, robot namespace, config file, log level."""
+    add_zenoh_args(parser)
+    g = parser.add_argument_group("zenav")
+    g.add_argument("--robot", help="robot key namespace (env ZENAV_ROBOT; default robot/r1)")
+    g.add_argument("--config", help="config file merged over the defaults (env ZENAV_CONFIG)")
+    g.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one config value, repeatable (e.g. --set behavior.k1=2)")
+    g.add_argument("--log-level", default=None, help="DEBUG, INFO, WARNING (env ZENAV_LOG_LEVEL; default INFO)")
+
+
+@dataclass
+class TypedPublisher:
+    """Publishes one message type on one key; ``put`` encodes."""
+
+    key: str
+    msg_type: type[Message]
+    _pub: Any
+
+    def put(self, msg: Message) -> None:
+        if not isinstance(msg, self.msg_type):
+            raise TypeError(f"{self.key} carries {self.msg_type.__name__}, not {type(msg).__name__}")
+        self._pub.put(msg.encode(), encoding=MSGPACK)
+
+
+class QueryError(RuntimeError):
+    """No valid reply to a query within its timeout."""
+
+
+class Node:
+    """One service's connection to the Zenoh network. Use as a context manager."""
+
+    def __init__(self, name: str, *, zenoh_opts: ZenohOptions | None = None, robot: str | None = None,
+                 config: NavConfig | None = None, install_signal_handlers: bool = True):
+        self.name = name
+        self.keys = Keys(robot_namespace(robot))
+        self.config = config or load_config()
+        self.zenoh_opts = zenoh_opts or ZenohOptions()
+        self.log = logging.getLogger(f"zenav.{name}")
+        self.bad_messages: Counter[str] = Counter()
+        self._bad_logged_at: dict[str, float] = {}
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._timers: list[tuple[float, int, float, Callable[[], None]]] = []
+        self._timer_ids = itertools.count()
+        self._stop = False
+        self._install_signals = install_signal_handlers
+        self._session: zenoh.Session | None = None
+        self._entities: list[Any] = []
+        self._old_handlers: dict[int, Any] = {}
+
+    # -- lifecycle ----------------------------------------------------------------------------------------
+    def __enter__(self) -> Node:
+        if self._install_signals and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old_handlers[sig] = signal.signal(sig, self._on_signal)
+        self._session = self._open_session()
+        self._entities.append(self._session.liveliness().declare_token(self.keys.alive(self.name)))
+        self.log.info("up: %s, robot %s", self.zenoh_opts.describe(), self.keys.robot)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _open_session(self) -> zenoh.Session:
+        # A service may start before its router (compose, a supervisor): retry until it is there.
+        delay = 0.2
+        while True:
+            try:
+                return zenoh.open(self.zenoh_opts.to_config())
+            except zenoh.ZError as exc:
+                if self._stop:
+                    raise SystemExit(1) from None
+                self.log.warning("cannot open zenoh session (%s); retrying in %.1fs", exc, delay)
+                time.sleep(delay)
+                delay = min(delay * 2, 2.0)
+
+    def close(self) -> None:
+        try:
+            for ent in reversed(self._entities):
+                try:
+                    ent.undeclare()
+                except Exception:  # already gone with the session; nothing to do
+                    pass
+            self._entities.clear()
+        finally:
+            if self._session is not None:
+                self._session.close()
+                self._session = None
+            for sig, handler in self._old_handlers.items():
+                signal.signal(sig, handler)
+            self._old_handlers.clear()
+            if self.bad_messages:
+                self.log.info("dropped bad messages: %s", dict(self.bad_messages))
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self._stop = True
+
+    def stop(self) -> None:
+        self._stop = True
+        self._inbox.put(None)  # wake spin
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop
+
+    @property
+    def session(self) -> zenoh.Session:
+        assert self._session is not None, "Node used outside its with-block"
+        return self._session
+
+    # -- publish / subscribe ------------------------------------------------------------------------------
+    def publisher(self, suffix: str, msg_type: type[M], *, express: bool = True,
+                  priority: zenoh.Priority | None = None) -> TypedPublisher:
+        key = self.keys.key(suffix)
+        # BLOCK, not DROP: a lost scan stalls lockstep and a lost plan or command is a wrong robot.
+        pub = self.session.declare_publisher(
+            key, encoding=MSGPACK, congestion_control=zenoh.CongestionControl.BLOCK, express=express,
+            **({"priority": priority} if priority is not None else {}))
+        self._entities.append(pub)
+        return TypedPublisher(key, msg_type, pub)
+
+    def subscribe(self, suffix: str, msg_type: type[M], handler: Callable[[M], None], *,
+                  absolute: bool = False) -> None:
+        """Call ``handler(msg)`` on the main thread for each valid ``msg_type`` on the key."""
+        key = suffix if absolute else self.keys.key(suffix)
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            skey = str(sample.key_expr)
+            try:
+                msg = msg_type.decode(sample.payload.to_bytes())
+            except MessageError as exc:
+                self._bad_message(skey, str(exc))
+                return
+            self._inbox.put((handler, msg))
+
+        self._entities.append(self.session.declare_subscriber(key, on_sample))
+
+    def _bad_message(self, key: str, why: str) -> None:
+        self.bad_messages[key] += 1
+        now = time.monotonic()
+        if now - self._bad_logged_at.get(key, -1e9) >= BAD_MESSAGE_LOG_INTERVAL:
+            self._bad_logged_at[key] = now
+            self.log.warning("dropped bad message on %s (%d so far): %s", key, self.bad_messages[key], why)
+
+    # -- queries ------------------------------------------------------------------------------------------
+    def queryable(self, suffix: str, request_type: type[Message],
+                  handler: Callable[[Message], Message]) -> None:
+        """Serve ``suffix``: ``handler(request) -> reply`` runs on the main thread, requests in order."""
+        key = self.keys.key(suffix)
+
+        def on_query(query: zenoh.Query) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            try:
+                request = request_type.decode(payload)
+            except MessageError as exc:
+                self._bad_message(key, str(exc))
+                query.reply_err(str(exc).encode())
+                return
+            self._inbox.put((self._answer, (query, handler, request)))
+
+        self._entities.append(self.session.declare_queryable(key, on_query))
+
+    def _answer(self, item: tuple) -> None:
+        query, handler, request = item
+        try:
+            reply = handler(request)
+            query.reply(query.key_expr, reply.encode(), encoding=MSGPACK)
+        except Exception as exc:  # a bug in one request must not take the service down
+            self.log.exception("query on %s failed", query.key_expr)
+            query.reply_err(f"{type(exc).__name__}: {exc}".encode())
+        finally:
+            query.drop()
+
+    def query(self, suffix: str, request: Message, reply_type: type[M], timeout: float) -> M:
+        """Ask a queryable and return its first valid reply; raise ``QueryError`` otherwise."""
+        key = self.keys.key(suffix)
+        errors = []
+        for reply in self.session.get(key, payload=request.encode(), encoding=MSGPACK, timeout=timeout):
+            if reply.ok is not None:
+                try:
+                    return reply_type.decode(reply.ok.payload.to_bytes())
+                except MessageError as exc:
+                    errors.append(str(exc))
+            else:
+                errors.append(reply.err.payload.to_bytes().decode(errors="replace"))
+        raise QueryError(f"{key}: " + ("; ".join(errors) if errors else f"no reply within {timeout:.2f}s"))
+
+    # -- main loop ----------------------------------------------------------------------------------------
+    def every(self, period: float, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the main thread every ``period`` wall seconds (pacing only, never logic time)."""
+        heapq.heappush(self._timers, (time.monotonic() + period, next(self._timer_ids), period, fn))
+
+    def call_soon(self, fn: Callable[[], None]) -> None:
+        self._inbox.put((lambda _: fn(), None))
+
+    def spin(self, until: Callable[[], bool] | None = None) -> None:
+        """Dispatch messages and timers until stopped (signal, ``stop()``) or ``until()`` is true."""
+        while not self._stop and not (until and until()):
+            timeout = SPIN_TICK
+            if self._timers:
+                timeout = max(0.0, min(timeout, self._timers[0][0] - time.monotonic()))
+            try:
+                item = self._inbox.get(timeout=timeout)
+            except queue.Empty:
+                item = None
+            if item is not None:
+                handler, arg = item
+                self._dispatch(handler, arg)
+            now = time.monotonic()
+            while self._timers and self._timers[0][0] <= now and not self._stop:
+                due, tid, period, fn = heapq.heappop(self._timers)
+                # Next due time from the schedule, not from now, so a timer keeps its rate; skip missed ticks.
+                nxt = due + period
+                if nxt < now:
+                    nxt = now + period
+                heapq.heappush(self._timers, (nxt, tid, period, fn))
+                self._dispatch(lambda _: fn(), None)
+
+    def _dispatch(self, handler: Callable[[Any], None], arg: Any) -> None:
+        try:
+            handler(arg)
+        except Exception:
+            # A handler bug is logged with its traceback; the service keeps serving the next message.
+            self.log.exception("handler %s failed", getattr(handler, "__qualname__", handler))
+
+
+ServiceSetup = Callable[[Node, argparse.Namespace], Any]
+
+
+def service_parser(name: str, description: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=f"zenav run {name}", description=description)
+    add_common_args(parser)
+    return parser
+
+
+def run_service(name: str, parser: argparse.ArgumentParser, setup: ServiceSetup,
+                argv: list[str] | None = None) -> int:
+    """Parse flags, open the node, let ``setup`` declare the service's wiring, spin until signalled."""
+    import os
+
+    args = parser.parse_args(argv)
+    setup_logging(args.log_level or os.environ.get("ZENAV_LOG_LEVEL", "INFO"))
+    try:
+        config = load_config(args.config, args.set)
+        opts = zenoh_options(args)
+        node = Node(name, zenoh_opts=opts, robot=args.robot, config=config)
+    except (ConfigError, ValueError) as exc:
+        logging.getLogger(f"zenav.{name}").error("%s", exc)
+        return 2
+    try:
+        with node:
+            service = setup(node, args)
+            node.spin()
+            closer = getattr(service, "close", None)
+            if closer:
+                closer()
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    except Exception as exc:
+        node.log.exception("service failed: %s", exc)
+        return 1
+    node.log.info("stopped")
+    return 0

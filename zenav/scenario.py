@@ -1,0 +1,219 @@
+"""Scenario files: the world the simulator builds, what the planner is given, the robot's task.
+
+A scenario is YAML (see ``docs/scenarios.md``)::
+
+    name: default
+    world:
+      bounds: [0, 0, 10, 6]          # outer walls around xmin, ymin, xmax, ymax
+      walls:     [{from: [3, 0], to: [3, 2]}]
+      boxes:     [{at: [4, 3], size: [0.6, 0.8], yaw: 0.0}]
+      cylinders: [{at: [6.5, 2.6], radius: 0.3}]
+    robot: {start: [1, 3, 0]}
+    goal: {pose: [9, 3, 0], tolerance: 0.3}
+    laser: {profile: paper, noise: 0.0, dropout: 0.0}
+    seed: 0
+    time_limit: 120
+
+Errors name the file and the field. Built-in scenarios are referred to by name (``default``).
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .geometry import box_corners, segment_box
+from .maps import OccupancyGrid, rasterize
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+XY = tuple[Finite, Finite]
+XYYaw = tuple[Finite, Finite, Finite]
+
+
+class ScenarioError(ValueError):
+    pass
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class Wall(_Model):
+    start: XY = Field(alias="from")
+    end: XY = Field(alias="to")
+    thickness: Positive = 0.1
+
+
+class Box(_Model):
+    at: XY
+    size: tuple[Positive, Positive]
+    yaw: Finite = 0.0
+
+
+class Cylinder(_Model):
+    at: XY
+    radius: Positive
+
+
+class World(_Model):
+    bounds: tuple[Finite, Finite, Finite, Finite] | None = None
+    wall_thickness: Positive = 0.1
+    walls: list[Wall] = []
+    boxes: list[Box] = []
+    cylinders: list[Cylinder] = []
+
+    @model_validator(mode="after")
+    def _bounds_ordered(self):
+        if self.bounds is not None:
+            xmin, ymin, xmax, ymax = self.bounds
+            if xmax <= xmin or ymax <= ymin:
+                raise ValueError("bounds must be [xmin, ymin, xmax, ymax] with xmax > xmin and ymax > ymin")
+        return self
+
+
+class LaserProfile(_Model):
+    """A planar laser. Beam i is at angle_min + i * (angle_max - angle_min) / (beams - 1)."""
+
+    angle_min: Finite
+    angle_max: Finite
+    beams: Annotated[int, Field(ge=2)]
+    range_min: Annotated[float, Field(ge=0)]
+    range_max: Positive
+    period: Positive = 0.1
+    height: Positive = 0.3         # m above the floor (rays are cast at this height)
+
+    @property
+    def angle_increment(self) -> float:
+        return (self.angle_max - self.angle_min) / (self.beams - 1)
+
+
+LASER_PROFILES: dict[str, LaserProfile] = {
+    # The paper's setup: the front half-plane 0..180 deg, read at 1 deg.
+    "paper": LaserProfile(angle_min=-math.pi / 2, angle_max=math.pi / 2, beams=181,
+                          range_min=0.02, range_max=5.6),
+    # Hokuyo URG-04LX as its PP reply gives it: steps 44..725 of 1024 per turn, front at step 384.
+    "urg04lx": LaserProfile(angle_min=(44 - 384) * 2 * math.pi / 1024, angle_max=(725 - 384) * 2 * math.pi / 1024,
+                            beams=682, range_min=0.02, range_max=5.6),
+}
+
+
+class Laser(_Model):
+    profile: Literal["paper", "urg04lx", "custom"] = "paper"
+    custom: LaserProfile | None = None
+    noise: Annotated[float, Field(ge=0)] = 0.0      # range noise standard deviation, m
+    dropout: Annotated[float, Field(ge=0, lt=1)] = 0.0  # probability that a beam returns nothing
+
+    @model_validator(mode="after")
+    def _custom_given(self):
+        if (self.profile == "custom") != (self.custom is not None):
+            raise ValueError("give `custom:` exactly when profile is custom")
+        return self
+
+    @property
+    def model(self) -> LaserProfile:
+        return self.custom if self.custom is not None else LASER_PROFILES[self.profile]
+
+
+class Robot(_Model):
+    start: XYYaw
+
+
+class GoalSpec(_Model):
+    pose: XYYaw
+    tolerance: Positive = 0.3
+
+
+class Scenario(_Model):
+    name: str
+    description: str = ""
+    world: World
+    robot: Robot
+    goal: GoalSpec
+    laser: Laser = Laser()
+    seed: int = 0
+    time_limit: Positive = 120.0
+    path: str = ""       # file it was loaded from (set by load)
+
+    # -- derived geometry -----------------------------------------------------------------------------
+    def boxes(self) -> np.ndarray:
+        """All static boxes including walls and bounds, as (cx, cy, sx, sy, yaw) rows."""
+        w = self.world
+        rows = [(b.at[0], b.at[1], b.size[0], b.size[1], b.yaw) for b in w.boxes]
+        rows += [segment_box(*wl.start, *wl.end, wl.thickness) for wl in w.walls]
+        if w.bounds is not None:
+            xmin, ymin, xmax, ymax = w.bounds
+            t = w.wall_thickness
+            for x0, y0, x1, y1 in ((xmin, ymin, xmax, ymin), (xmax, ymin, xmax, ymax),
+                                   (xmax, ymax, xmin, ymax), (xmin, ymax, xmin, ymin)):
+                # Centre the wall outside the bounds so the free area is exactly the bounds.
+                nx, ny = (y1 - y0), -(x1 - x0)
+                n = math.hypot(nx, ny)
+                off = (nx / n * t / 2, ny / n * t / 2)
+                rows.append(segment_box(x0 + off[0], y0 + off[1], x1 + off[0], y1 + off[1], t))
+        return np.array(rows, dtype=np.float64).reshape(-1, 5)
+
+    def circles(self) -> np.ndarray:
+        return np.array([(c.at[0], c.at[1], c.radius) for c in self.world.cylinders],
+                        dtype=np.float64).reshape(-1, 3)
+
+    def extent(self, margin: float = 0.5) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax) covering the world, start and goal, plus a margin."""
+        pts = [self.robot.start[:2], self.goal.pose[:2]]
+        if self.world.bounds is not None:
+            b = self.world.bounds
+            pts += [(b[0], b[1]), (b[2], b[3])]
+        for bx in self.boxes():
+            pts += list(map(tuple, box_corners(*bx)))
+        for c in self.circles():
+            pts += [(c[0] - c[2], c[1] - c[2]), (c[0] + c[2], c[1] + c[2])]
+        a = np.array(pts, dtype=np.float64)
+        return (a[:, 0].min() - margin, a[:, 1].min() - margin, a[:, 0].max() + margin, a[:, 1].max() + margin)
+
+    def planner_grid(self, resolution: float) -> OccupancyGrid:
+        """The map the planner is given: the world's primitives rasterized at ``resolution``."""
+        return rasterize(self.boxes(), self.circles(), self.extent(), resolution, source=self.path or self.name)
+
+
+BUILTIN = resources.files("zenav") / "scenarios"
+
+
+def builtin_names() -> list[str]:
+    return sorted(p.name[:-5] for p in BUILTIN.iterdir() if p.name.endswith(".yaml"))
+
+
+def resolve(name_or_path: str) -> Path:
+    """A built-in scenario name (``default``) or a path to a YAML file."""
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists():
+        return p
+    candidate = BUILTIN / f"{name_or_path}.yaml"
+    if candidate.is_file():
+        return Path(str(candidate))
+    raise ScenarioError(f"scenario {name_or_path!r}: no such file, and not a built-in "
+                        f"({', '.join(builtin_names())})")
+
+
+def load(name_or_path: str) -> Scenario:
+    path = resolve(name_or_path)
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ScenarioError(f"scenario {path}: cannot read ({exc.strerror})") from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"scenario {path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {path}: top level must be a mapping")
+    data.setdefault("name", Path(path).stem)
+    try:
+        return Scenario.model_validate({**data, "path": str(path)})
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ScenarioError(f"scenario {path}: {where}: {first['msg']}") from None
