@@ -76,6 +76,7 @@ class PlannerConfig(_Section):
     cost_distance: float = NonNeg
     cost_weight: float = NonNeg
     replan_memory: float = Pos
+    allow_unknown: bool
 
 
 class SimConfig(_Section):

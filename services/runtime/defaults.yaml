@@ -43,10 +43,15 @@ behavior:
 
 planner:
   resolution: 0.05            # m per cell of the planner's grid for primitive worlds
-  inflation_margin: 0.05      # m added to the robot radius: cells nearer than that are blocked
+  inflation_margin: 0.0       # m added to the robot radius: cells nearer than that are blocked. 0, because
+                              # a 0.6 m door (the paper's narrowest passage) leaves its best cell centre
+                              # only 0.25 m from a wall at 0.1 m cells (MRPB office01add): any hard margin
+                              # closes it. The distance cost below keeps paths off walls instead.
   cost_distance: 0.6          # m from obstacles over which a distance cost is added (inflation layer)
   cost_weight: 2.0            # extra cost per cell at the inflated edge, falling linearly to 0
   replan_memory: 20.0         # s that obstacles registered by PRM stay in the replan layer
+  allow_unknown: true         # plan through unknown (-1) cells, as Nav2's planners do by default: MRPB's
+                              # partially_unknown maps put goals in unknown space. false = unknown is a wall
 
 sim:
   physics_rate: 50.0          # Hz; integration and collision checks of the virtual base

@@ -100,6 +100,7 @@ class Node:
         self._session: zenoh.Session | None = None
         self._entities: list[Any] = []
         self._old_handlers: dict[int, Any] = {}
+        self._token: Any = None
 
     # -- lifecycle ----------------------------------------------------------------------------------------
     def __enter__(self) -> Node:
@@ -107,9 +108,15 @@ class Node:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old_handlers[sig] = signal.signal(sig, self._on_signal)
         self._session = self._open_session()
-        self._entities.append(self._session.liveliness().declare_token(self.keys.alive(self.name)))
-        self.log.info("up: %s, robot %s", self.zenoh_opts.describe(), self.keys.robot)
+        self.log.info("session open: %s, robot %s", self.zenoh_opts.describe(), self.keys.robot)
         return self
+
+    def announce(self) -> None:
+        """Declare the liveliness token ``alive/<name>``: called when the service's wiring is complete,
+        so "alive" means subscribed and ready, not merely connected."""
+        if self._token is None:
+            self._token = self.session.liveliness().declare_token(self.keys.alive(self.name))
+            self._entities.append(self._token)
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
@@ -196,15 +203,16 @@ class Node:
             self.log.warning("dropped bad message on %s (%d so far): %s", key, self.bad_messages[key], why)
 
     # -- queries ------------------------------------------------------------------------------------------
-    def queryable(self, suffix: str, request_type: type[Message],
-                  handler: Callable[[Message], Message]) -> None:
-        """Serve ``suffix``: ``handler(request) -> reply`` runs on the main thread, requests in order."""
+    def queryable(self, suffix: str, request_type: type[Message] | None,
+                  handler: Callable[[Message | None], Message]) -> None:
+        """Serve ``suffix``: ``handler(request) -> reply`` runs on the main thread, requests in order.
+        With ``request_type`` None the query carries no payload and the handler gets None."""
         key = self.keys.key(suffix)
 
         def on_query(query: zenoh.Query) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             try:
-                request = request_type.decode(payload)
+                request = request_type.decode(payload) if request_type is not None else None
             except MessageError as exc:
                 self._bad_message(key, str(exc))
                 query.reply_err(str(exc).encode())
@@ -248,6 +256,7 @@ class Node:
 
     def spin(self, until: Callable[[], bool] | None = None) -> None:
         """Dispatch messages and timers until stopped (signal, ``stop()``) or ``until()`` is true."""
+        self.announce()
         while not self._stop and not (until and until()):
             timeout = SPIN_TICK
             if self._timers:

@@ -1,0 +1,140 @@
+"""behavior: the behavior selector (GTM, FSTM, CFM, PRM, WM) turning the local map into ``cmd_vel``.
+
+Runs one decision per ``local_map`` message and answers it with one ``cmd_vel`` carrying the same
+``scan_seq`` (lockstep relies on it), plus ``behavior/state`` and ``nav/status``. The robot's map-frame
+pose at the grid's stamp comes from ``pose``; as with odometry in local_map, a grid waits until the pose
+at its stamp is in, or ``POSE_WAIT`` seconds of grid time. PRM's detours are asked of the planner with a
+``planner/replan`` query (the core stays pure: it is handed a function).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from schemas import (BehaviorState, Goal, LocalGrid, NavState, NavStatus, Path, PathReason, Pose, Pose2D,
+                     ReplanReply, ReplanRequest, VelocityCommand, keys)
+from services.runtime import Node, QueryError, StampBuffer, run_service, service_parser
+
+from .core import BehaviorCore, Decision
+
+POSE_WAIT = 0.5          # s of grid time to wait for the pose at a grid's stamp
+MAX_PENDING_GRIDS = 10
+
+PoseT = tuple[float, float, float]
+
+
+class BehaviorService:
+    def __init__(self, node: Node, controller: str | None = None):
+        self.node = node
+        self.controller = controller or node.config.behavior.controller
+        self._now = 0.0          # stamp of the grid being decided (a replan request carries it)
+        self.core = BehaviorCore(node.config, self.replan)
+        self.poses: StampBuffer[PoseT] = StampBuffer(horizon=5.0)
+        self.pending: deque[LocalGrid] = deque()
+        self.goal: Goal | None = None
+        self.have_plan = False
+        self.failed_message = ""
+        self.last_status: tuple | None = None
+        self.pub_cmd = node.publisher(keys.CMD_VEL, VelocityCommand)
+        self.pub_state = node.publisher(keys.BEHAVIOR_STATE, BehaviorState)
+        self.pub_status = node.publisher(keys.NAV_STATUS, NavStatus)
+        node.subscribe(keys.LOCAL_MAP, LocalGrid, self.on_grid)
+        node.subscribe(keys.POSE, Pose2D, self.on_pose)
+        node.subscribe(keys.GOAL, Goal, self.on_goal)
+        node.subscribe(keys.PLAN, Path, self.on_plan)
+        node.log.info("controller %s", self.controller)
+
+    # -- PRM's query, handed to the core ------------------------------------------------------------------
+    def replan(self, pose: PoseT, obstacles: np.ndarray) -> np.ndarray | None:
+        goal = self.goal
+        req = ReplanRequest(stamp=self._now, start=Pose(x=pose[0], y=pose[1], yaw=pose[2]),
+                            goal=goal.pose if goal else None, goal_id=goal.id if goal else "",
+                            obstacles=np.asarray(obstacles, np.float32).reshape(-1, 2))
+        try:
+            reply = self.node.query(keys.PLANNER_REPLAN, req, ReplanReply, self.node.config.behavior.replan_timeout)
+        except QueryError as exc:
+            self.node.log.warning("replan failed: %s", exc)
+            return None
+        if not reply.path.ok:
+            self.node.log.info("planner: %s %s", reply.path.reason.value, reply.path.message)
+            return None
+        return np.array(reply.path.poses)
+
+    # -- inputs -------------------------------------------------------------------------------------------
+    def on_goal(self, goal: Goal) -> None:
+        self.goal = goal
+        self.have_plan = False
+        self.failed_message = ""
+        self.core.set_goal(goal.pose.as_tuple(), goal.tolerance, goal.id)
+        self.node.log.info("goal %s: (%.2f, %.2f) tol %.2f", goal.id or "-", goal.pose.x, goal.pose.y, goal.tolerance)
+        self.publish_status(NavState.ACTIVE, 0.0, "waiting for a plan", goal.stamp)
+
+    def on_plan(self, plan: Path) -> None:
+        if self.goal is None or plan.goal_id != self.goal.id:
+            return
+        if plan.ok:
+            self.have_plan = True
+            self.core.set_plan(np.array(plan.poses), plan.goal_id)
+        elif not self.have_plan and plan.reason in (PathReason.NO_PATH, PathReason.ERROR):
+            # The goal itself cannot be planned to: navigation fails with the planner's reason.
+            # (A NO_PATH after a replan is PRM's business: the core hears it through replan().)
+            self.failed_message = f"planner: {plan.reason.value}: {plan.message}"
+            self.core.clear_goal()
+            self.node.log.warning("goal %s failed: %s", self.goal.id, self.failed_message)
+            self.publish_status(NavState.FAILED, 0.0, self.failed_message, plan.stamp)
+
+    def on_pose(self, msg: Pose2D) -> None:
+        self.poses.add(msg.stamp, msg.pose.as_tuple())
+        self.drain()
+
+    def on_grid(self, grid: LocalGrid) -> None:
+        self.pending.append(grid)
+        while len(self.pending) > MAX_PENDING_GRIDS:
+            self.pending.popleft()
+        self.drain()
+
+    def drain(self) -> None:
+        while self.pending:
+            grid = self.pending[0]
+            if self.poses.covers(grid.stamp):
+                pose = self.poses.at(grid.stamp)
+            elif self.pending[-1].stamp - grid.stamp >= POSE_WAIT and self.poses.latest:
+                pose = self.poses.latest[1]
+            else:
+                return
+            self.pending.popleft()
+            self.decide(grid, pose)
+
+    # -- one cycle ----------------------------------------------------------------------------------------
+    def decide(self, grid: LocalGrid, pose: PoseT) -> None:
+        self._now = grid.stamp
+        d: Decision = self.core.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64))
+        self.pub_cmd.put(VelocityCommand(stamp=grid.stamp, seq=grid.seq, linear=d.linear, angular=d.angular,
+                                         source=d.module.value, scan_seq=grid.scan_seq))
+        gaps = np.asarray(d.gaps, np.float32).reshape(-1, 3) if d.gaps is not None else None
+        self.pub_state.put(BehaviorState(
+            stamp=grid.stamp, seq=grid.seq, module=d.module, previous=d.previous, event=d.event,
+            reason=d.reason, subgoal=Pose(x=d.subgoal[0], y=d.subgoal[1]) if d.subgoal is not None else None,
+            gaps=gaps, front_distance=min(max(0.0, d.front_distance), 1e3), linear=d.linear, angular=d.angular,
+            scan_seq=grid.scan_seq))
+        if d.event:
+            self.node.log.info("%s: %s -> %s: %s", d.event, d.previous.value, d.module.value, d.reason)
+        if self.goal is not None and not self.failed_message:
+            self.publish_status(d.nav_state, d.distance_left, d.reason, grid.stamp)
+
+    def publish_status(self, state: NavState, distance_left: float, message: str, stamp: float) -> None:
+        goal_id = self.goal.id if self.goal else ""
+        self.pub_status.put(NavStatus(stamp=stamp, state=state, goal_id=goal_id,
+                                      distance_left=max(0.0, float(distance_left)), message=message))
+        key = (state, goal_id)
+        if key != self.last_status:
+            self.last_status = key
+            self.node.log.info("nav %s%s", state.value, f" ({goal_id})" if goal_id else "")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = service_parser("behavior", "Behavior selector: GTM, FSTM, CFM, PRM, WM -> cmd_vel.")
+    parser.add_argument("--controller", choices=("kang2008",), help="override behavior.controller")
+    return run_service("behavior", parser, lambda node, args: BehaviorService(node, args.controller), argv)

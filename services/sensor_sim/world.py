@@ -1,0 +1,136 @@
+"""The simulated world: static geometry in pybullet (DIRECT mode), laser ray casting, robot contact.
+
+Static obstacles are merged into ONE concave triangle mesh (boxes as 12 triangles, cylinders as
+prisms): Bullet then answers each ray through one BVH, which measured 2.3 ms for 683 rays against 200
+cylinders, against 6-11 ms with 200 separate bodies. The robot is a cylinder body used only for
+contact and clearance queries; rays ignore it by collision filter.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as pb
+
+from zenav.geometry import box_corners
+from zenav.scenario import LaserProfile, Scenario
+
+WORLD_GROUP, ROBOT_GROUP = 1, 2
+OBSTACLE_HEIGHT = 1.0
+CYLINDER_SIDES = 32      # prism sides; a 0.3 m pillar is then within 1.5 mm of a true circle
+ROBOT_HEIGHT = 0.5
+
+
+def _mesh(boxes: np.ndarray, circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh (vertices, indices) of extruded boxes and circle prisms, outward normals."""
+    verts: list[np.ndarray] = []
+    tris: list[np.ndarray] = []
+    base = 0
+
+    def prism(outline: np.ndarray) -> None:
+        nonlocal base
+        n = len(outline)
+        lo = np.column_stack((outline, np.zeros(n)))
+        hi = np.column_stack((outline, np.full(n, OBSTACLE_HEIGHT)))
+        verts.append(np.vstack((lo, hi)))
+        k = np.arange(n)
+        k2 = (k + 1) % n
+        side = np.column_stack((k, k2, n + k2, k, n + k2, n + k)).reshape(-1, 3)
+        fan = np.arange(1, n - 1)
+        bottom = np.column_stack((np.zeros(n - 2, int), fan + 1, fan))
+        top = np.column_stack((np.full(n - 2, n), n + fan, n + fan + 1))
+        tris.append(np.vstack((side, bottom, top)) + base)
+        base += 2 * n
+
+    for b in boxes:
+        prism(box_corners(*b)[::-1])  # corners come counter-clockwise after reversal
+    a = np.linspace(0.0, 2 * math.pi, CYLINDER_SIDES, endpoint=False)
+    for x, y, r in circles:
+        # Circumscribed polygon: the prism never lies inside the true circle, so no ray passes through it.
+        rc = r / math.cos(math.pi / CYLINDER_SIDES)
+        prism(np.column_stack((x + rc * np.cos(a), y + rc * np.sin(a))))
+    if not verts:
+        return np.zeros((0, 3)), np.zeros((0, 3), int)
+    return np.vstack(verts), np.vstack(tris)
+
+
+class World:
+    """A pybullet DIRECT world built from a scenario's primitives."""
+
+    def __init__(self, scenario: Scenario, robot_radius: float):
+        self.scenario = scenario
+        self.robot_radius = robot_radius
+        self.boxes = scenario.boxes()
+        self.circles = scenario.circles()
+        self.client = pb.connect(pb.DIRECT)
+        self.static_body = -1
+        vertices, indices = _mesh(self.boxes, self.circles)
+        if len(indices):
+            shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=vertices.tolist(),
+                                            indices=indices.ravel().tolist(),
+                                            flags=pb.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=self.client)
+            self.static_body = pb.createMultiBody(0, shape, physicsClientId=self.client)
+            pb.setCollisionFilterGroupMask(self.static_body, -1, WORLD_GROUP, 0xFFFF,
+                                           physicsClientId=self.client)
+        robot_shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=robot_radius, height=ROBOT_HEIGHT,
+                                              physicsClientId=self.client)
+        self.robot_body = pb.createMultiBody(0, robot_shape, basePosition=[0, 0, ROBOT_HEIGHT / 2],
+                                             physicsClientId=self.client)
+        pb.setCollisionFilterGroupMask(self.robot_body, -1, ROBOT_GROUP, WORLD_GROUP,
+                                       physicsClientId=self.client)
+        self._ray_cache: tuple[LaserProfile, np.ndarray, np.ndarray] | None = None
+
+    def close(self) -> None:
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None
+
+    # -- robot --------------------------------------------------------------------------------------------
+    def set_robot_pose(self, pose: tuple[float, float, float]) -> None:
+        x, y, yaw = pose
+        pb.resetBasePositionAndOrientation(self.robot_body, [x, y, ROBOT_HEIGHT / 2],
+                                           pb.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.client)
+
+    def clearance(self, pose: tuple[float, float, float], cap: float = 1.0) -> float:
+        """Distance from the robot's edge to the nearest static obstacle, capped at ``cap``;
+        negative when they overlap (penetration depth)."""
+        if self.static_body < 0:
+            return cap
+        self.set_robot_pose(pose)
+        pts = pb.getClosestPoints(self.robot_body, self.static_body, cap, physicsClientId=self.client)
+        return min((p[8] for p in pts), default=cap)
+
+    def in_collision(self, pose: tuple[float, float, float]) -> bool:
+        return self.clearance(pose, cap=0.05) <= 0.0
+
+    # -- laser --------------------------------------------------------------------------------------------
+    def _unit_rays(self, profile: LaserProfile) -> np.ndarray:
+        if self._ray_cache is None or self._ray_cache[0] is not profile:
+            angles = profile.angle_min + profile.angle_increment * np.arange(profile.beams)
+            self._ray_cache = (profile, angles, np.column_stack((np.cos(angles), np.sin(angles))))
+        return self._ray_cache[2]
+
+    def cast(self, pose: tuple[float, float, float], profile: LaserProfile,
+             sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+        """Noise-free ranges (float32, metres) of ``profile`` from the laser on a robot at ``pose``;
+        inf where nothing lies within range_max. Ranges below range_min are returned as they are."""
+        x, y, yaw = pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        lx = x + c * sensor_pose[0] - s * sensor_pose[1]
+        ly = y + s * sensor_pose[0] + c * sensor_pose[1]
+        dirs = self._unit_rays(profile)
+        ly_yaw = yaw + sensor_pose[2]
+        cy, sy = math.cos(ly_yaw), math.sin(ly_yaw)
+        world_dirs = np.column_stack((cy * dirs[:, 0] - sy * dirs[:, 1], sy * dirs[:, 0] + cy * dirs[:, 1]))
+        n = len(world_dirs)
+        if self.static_body < 0:
+            return np.full(n, np.inf, np.float32)
+        z = profile.height
+        start = np.column_stack((np.full(n, lx), np.full(n, ly), np.full(n, z)))
+        end = np.column_stack((lx + world_dirs[:, 0] * profile.range_max, ly + world_dirs[:, 1] * profile.range_max,
+                               np.full(n, z)))
+        hits = pb.rayTestBatch(start.tolist(), end.tolist(), collisionFilterMask=WORLD_GROUP,
+                               physicsClientId=self.client)
+        fraction = np.array([h[2] if h[0] >= 0 else np.inf for h in hits])
+        return (fraction * profile.range_max).astype(np.float32)

@@ -1,0 +1,286 @@
+"""One navigation run through the real distributed stack: router, five processes, goal, record, verdict.
+
+``zenav up`` shows it live; ``zenav bench`` and the integration tests call ``run_scenario`` directly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from schemas import (BehaviorState, Goal, Keys, Message, MessageError, NavState, NavStatus, Path as PathMsg,
+                     Pose, SimControl, SimTruth, keys)
+from services.runtime.zconfig import ZenohOptions, router_options
+from zenav.geometry import path_length
+from zenav.scenario import Scenario
+from zenav.supervisor import SERVICES, Supervisor
+
+READY_TIMEOUT = 60.0       # wall s for all five services to come up
+PLAN_TIMEOUT = 30.0        # wall s from the goal to its plan
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    mode: str
+    success: bool = False
+    collisions: int = 0
+    timeout: bool = False
+    failed: bool = False
+    reason: str = ""
+    time: float = 0.0               # simulated s from start to the end of the run
+    wall_time: float = 0.0          # wall s from start to the end of the run
+    path_length: float = 0.0
+    min_clearance: float = math.inf
+    lockstep_timeouts: int = 0
+    behavior_switches: int = 0
+    module_time: dict[str, float] = field(default_factory=dict)
+    restarts: list[str] = field(default_factory=list)
+    trajectory: list[list[float]] = field(default_factory=list)   # t, x, y, yaw, v, w, clearance
+    modules: list[str] = field(default_factory=list)             # active module at each trajectory row
+    collision_points: list[list[float]] = field(default_factory=list)
+    plan: list[list[float]] = field(default_factory=list)
+
+    @property
+    def speedup(self) -> float:
+        return self.time / self.wall_time if self.wall_time > 0 else 0.0
+
+    def summary(self) -> dict:
+        d = asdict(self)
+        for k in ("trajectory", "modules", "collision_points", "plan"):
+            d.pop(k)
+        d["speedup"] = round(self.speedup, 2)
+        return d
+
+    def write_json(self, path: Path) -> None:
+        path.write_text(json.dumps(asdict(self) | {"speedup": self.speedup}, indent=1, default=float))
+
+
+class Recorder:
+    """Collects the run's ground truth, behavior and status (Zenoh threads in, main thread reads)."""
+
+    def __init__(self, session: zenoh.Session, robot_keys: Keys):
+        self.lock = threading.Lock()
+        self.truth: list[SimTruth] = []
+        self.states: list[BehaviorState] = []
+        self.status: NavStatus | None = None
+        self.plans: list[PathMsg] = []
+        self.bad: int = 0
+        self._subs = []
+        for suffix, typ, sink in ((keys.SIM_TRUTH, SimTruth, self.truth), (keys.BEHAVIOR_STATE, BehaviorState, self.states),
+                                  (keys.PLAN, PathMsg, self.plans), (keys.NAV_STATUS, NavStatus, None)):
+            self._subs.append(session.declare_subscriber(robot_keys.key(suffix), self._sink(typ, sink)))
+
+    def _sink(self, typ: type[Message], sink: list | None):
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = typ.decode(sample.payload.to_bytes())
+            except MessageError:
+                self.bad += 1
+                return
+            with self.lock:
+                if sink is None:
+                    self.status = msg  # type: ignore[assignment]
+                else:
+                    sink.append(msg)
+        return on_sample
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+
+    def latest(self) -> tuple[SimTruth | None, BehaviorState | None, NavStatus | None]:
+        with self.lock:
+            return (self.truth[-1] if self.truth else None, self.states[-1] if self.states else None, self.status)
+
+
+@dataclass
+class StackOptions:
+    mode: str = "lockstep"                 # or "realtime"
+    connect: str | None = None             # use this router instead of an embedded one
+    port: int = 7447                       # embedded router port (127.0.0.1)
+    robot: str = "robot/r1"
+    config: str | None = None
+    overrides: list[str] = field(default_factory=list)
+    controller: str | None = None
+    log_dir: Path = Path("out/logs")
+    wall_limit: float | None = None        # wall s; default from the scenario's time limit
+
+
+ProgressFn = Callable[[SimTruth | None, BehaviorState | None, NavStatus | None, Supervisor], None]
+
+
+class Interrupted(Exception):
+    pass
+
+
+def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | None = None,
+                 should_stop: Callable[[], bool] = lambda: False) -> RunResult:
+    """Run ``scenario`` end to end and return what happened; never raises for a failed run."""
+    result = RunResult(scenario=scenario.name, mode=opts.mode)
+    robot_keys = Keys(opts.robot)
+    if opts.connect:
+        endpoint = opts.connect
+        session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).to_config())
+    else:
+        endpoint = f"tcp/127.0.0.1:{opts.port}"
+        session = zenoh.open(router_options([endpoint]).to_config())
+    common = ["--robot", opts.robot, *(["--config", opts.config] if opts.config else [])]
+    for o in opts.overrides:
+        common += ["--set", o]
+    sup = Supervisor(endpoint, common, opts.log_dir)
+    recorder = Recorder(session, robot_keys)
+    publishers = {}
+
+    def put(suffix: str, msg: Message) -> None:
+        if suffix not in publishers:
+            publishers[suffix] = session.declare_publisher(robot_keys.key(suffix),
+                                                           congestion_control=zenoh.CongestionControl.BLOCK)
+        publishers[suffix].put(msg.encode())
+
+    def alive() -> set[str]:
+        prefix = robot_keys.alive("")
+        return {str(r.ok.key_expr)[len(prefix):] for r in session.liveliness().get(robot_keys.alive("**"), timeout=1.0)
+                if r.ok is not None}
+
+    def wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if should_stop():
+                raise Interrupted()
+            for note in sup.check():
+                result.restarts.append(note)
+            if sup.gave_up():
+                raise RuntimeError(f"{', '.join(sup.gave_up())} keeps crashing")
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"timed out after {timeout:.0f}s waiting for {what}")
+            time.sleep(0.02)
+
+    goal_id = f"{scenario.name}-goal"
+    t_wall0 = time.monotonic()
+    try:
+        sim_mode = "--lockstep" if opts.mode == "lockstep" else "--realtime"
+        scen_arg = ["--scenario", scenario.path or scenario.name]
+        sup.start("planner", *scen_arg)
+        sup.start("sensor_sim", *scen_arg, sim_mode)
+        sup.start("motor_bridge")
+        sup.start("local_map")
+        sup.start("behavior", *(["--controller", opts.controller] if opts.controller else []))
+        wait(lambda: set(SERVICES) <= alive(), READY_TIMEOUT, "all five services to come up")
+
+        gx, gy, gyaw = scenario.goal.pose
+        goal = Goal(pose=Pose(x=gx, y=gy, yaw=gyaw), tolerance=scenario.goal.tolerance, id=goal_id)
+        last_goal_put = [0.0]
+
+        def planned() -> bool:
+            # Re-send the goal until the behavior has it and a plan for it exists (a goal is an event;
+            # a late subscriber must not miss it).
+            st = recorder.latest()[2]
+            have_plan = any(p.goal_id == goal_id for p in recorder.plans)
+            if st is not None and st.goal_id == goal_id and st.state == NavState.FAILED:
+                return True
+            if st is not None and st.goal_id == goal_id and have_plan:
+                return True
+            if time.monotonic() - last_goal_put[0] > 1.0:
+                put(keys.GOAL, goal)
+                last_goal_put[0] = time.monotonic()
+            return False
+
+        wait(planned, PLAN_TIMEOUT, "the goal to be planned")
+        with recorder.lock:
+            ok_plans = [p for p in recorder.plans if p.goal_id == goal_id and p.ok]
+        if ok_plans:
+            result.plan = np.asarray(ok_plans[0].poses)[:, :2].tolist()
+        if opts.mode == "lockstep":
+            put(keys.SIM_CONTROL, SimControl(command="start"))
+        t_wall0 = time.monotonic()
+        t_sim0 = recorder.latest()[0].stamp if recorder.latest()[0] else 0.0
+        wall_limit = opts.wall_limit or (scenario.time_limit * (3.0 if opts.mode == "realtime" else 2.0) + 30.0)
+
+        def finished() -> bool:
+            truth, state, status = recorder.latest()
+            if progress:
+                progress(truth, state, status, sup)
+            if status is not None and status.goal_id == goal_id and status.state in (NavState.SUCCEEDED, NavState.FAILED):
+                result.reason = status.state.value + (f": {status.message}" if status.state == NavState.FAILED else "")
+                result.success = status.state == NavState.SUCCEEDED
+                result.failed = not result.success
+                return True
+            if truth is not None and truth.stamp - t_sim0 > scenario.time_limit:
+                result.timeout = True
+                result.reason = f"time limit of {scenario.time_limit:.0f}s reached"
+                return True
+            if opts.mode == "lockstep" and truth is not None and truth.step == 0 and \
+                    time.monotonic() - last_goal_put[0] > 1.0:
+                put(keys.SIM_CONTROL, SimControl(command="start"))  # in case the first one was missed
+                last_goal_put[0] = time.monotonic()
+            return False
+
+        try:
+            wait(finished, wall_limit, "the robot to finish")
+        except TimeoutError as exc:
+            result.timeout = True
+            result.reason = f"wall-clock limit: {exc}"
+    except Interrupted:
+        result.reason = "interrupted"
+    except (TimeoutError, RuntimeError) as exc:
+        result.failed = True
+        result.reason = str(exc)
+    finally:
+        result.wall_time = time.monotonic() - t_wall0
+        if opts.mode == "lockstep":
+            try:
+                put(keys.SIM_CONTROL, SimControl(command="pause"))
+            except Exception:
+                pass
+        sup.stop_all()
+        recorder.close()
+        for p in publishers.values():
+            p.undeclare()
+        session.close()
+    _finish(result, recorder, scenario)
+    return result
+
+
+def _finish(result: RunResult, rec: Recorder, scenario: Scenario) -> None:
+    truth = rec.truth
+    if not truth:
+        return
+    # Behavior states in stamp order, so each truth row gets the module active at its time.
+    states = sorted(rec.states, key=lambda s: s.stamp)
+    st_stamps = np.array([s.stamp for s in states])
+    rows, modules = [], []
+    prev_collisions = 0
+    for t in truth:
+        rows.append([t.stamp, t.pose.x, t.pose.y, t.pose.yaw, t.linear, t.angular, t.clearance])
+        i = int(np.searchsorted(st_stamps, t.stamp, side="right")) - 1
+        modules.append(states[i].module.value if i >= 0 else "IDLE")
+        if t.collisions > prev_collisions:
+            result.collision_points.append([t.pose.x, t.pose.y])
+        prev_collisions = t.collisions
+    result.trajectory = rows
+    result.modules = modules
+    traj = np.array(rows)
+    result.time = float(traj[-1, 0] - traj[0, 0])
+    result.path_length = path_length(traj[:, 1:3])
+    result.min_clearance = float(traj[:, 6].min())
+    result.collisions = int(truth[-1].collisions)
+    result.lockstep_timeouts = int(truth[-1].lockstep_timeouts)
+    if result.collisions:
+        result.success = False
+    switches = 0
+    for a, b in zip(states, states[1:]):
+        if a.module != b.module:
+            switches += 1
+    result.behavior_switches = switches
+    dt = np.diff(traj[:, 0], append=traj[-1, 0])
+    for m in set(modules):
+        result.module_time[m] = float(dt[np.array(modules) == m].sum())

@@ -1,0 +1,190 @@
+"""Harness for integration tests and benchmarks: an in-process router, real service processes, a probe.
+
+Everything here waits on conditions with deadlines; nothing sleeps and hopes.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from schemas import MESSAGE_FOR_KEY, Keys, Message, MessageError
+
+from services.runtime.zconfig import ZenohOptions, router_options
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Router:
+    """A Zenoh router in this process on 127.0.0.1 and a free port, multicast scouting off."""
+
+    def __init__(self, port: int | None = None):
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.session: zenoh.Session | None = None
+
+    def __enter__(self) -> Router:
+        self.session = zenoh.open(router_options([self.endpoint]).to_config())
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+
+def wait_until(predicate: Callable[[], Any], timeout: float, what: str = "condition",
+               poll: float = 0.01) -> Any:
+    """Return predicate's first truthy value, or raise TimeoutError naming ``what`` after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() >= deadline:
+            raise TimeoutError(f"timed out after {timeout:.1f}s waiting for {what}")
+        time.sleep(poll)
+
+
+class Probe:
+    """A test client session: publishes raw or typed messages, records every decoded message on keys."""
+
+    def __init__(self, endpoint: str, robot: str = "robot/r1"):
+        self.keys = Keys(robot)
+        self.session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).to_config())
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self.messages: dict[str, list[Message]] = defaultdict(list)
+        self.raw_counts: dict[str, int] = defaultdict(int)
+        self._subs: list[Any] = []
+        self._pubs: dict[str, Any] = {}
+
+    def close(self) -> None:
+        try:
+            for s in self._subs:
+                s.undeclare()
+            for p in self._pubs.values():
+                p.undeclare()
+        finally:
+            self.session.close()
+
+    def __enter__(self) -> Probe:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def record(self, suffix: str, msg_type: type[Message] | None = None) -> None:
+        msg_type = msg_type or MESSAGE_FOR_KEY[suffix]
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = msg_type.decode(sample.payload.to_bytes())
+            except MessageError:
+                with self._cond:
+                    self.raw_counts[suffix] += 1
+                return
+            with self._cond:
+                self.messages[suffix].append(msg)
+                self._cond.notify_all()
+
+        self._subs.append(self.session.declare_subscriber(self.keys.key(suffix), on_sample))
+
+    def got(self, suffix: str) -> list[Message]:
+        with self._lock:
+            return list(self.messages[suffix])
+
+    def wait_for(self, suffix: str, predicate: Callable[[Message], bool] = lambda m: True,
+                 timeout: float = 10.0) -> Message:
+        """The first recorded message on ``suffix`` matching ``predicate`` (past or future)."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            seen = 0
+            while True:
+                msgs = self.messages[suffix]
+                for m in msgs[seen:]:
+                    if predicate(m):
+                        return m
+                seen = len(msgs)
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError(f"no matching message on {suffix} within {timeout:.1f}s "
+                                       f"({seen} seen)")
+                self._cond.wait(left)
+
+    def put(self, suffix: str, msg: Message | bytes) -> None:
+        key = self.keys.key(suffix)
+        if key not in self._pubs:
+            self._pubs[key] = self.session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK, express=True)
+        self._pubs[key].put(msg if isinstance(msg, bytes) else msg.encode())
+
+    def alive(self) -> set[str]:
+        """Services whose liveliness token is up right now."""
+        prefix = self.keys.alive("")
+        names = set()
+        for reply in self.session.liveliness().get(self.keys.alive("**"), timeout=2.0):
+            if reply.ok is not None:
+                names.add(str(reply.ok.key_expr)[len(prefix):])
+        return names
+
+    def wait_alive(self, *services: str, timeout: float = 20.0) -> None:
+        wait_until(lambda: set(services) <= self.alive(), timeout, f"liveliness of {', '.join(services)}",
+                   poll=0.05)
+
+
+class ServiceProcess:
+    """One real service process (``python -m services.<name>``) connected to a router."""
+
+    def __init__(self, name: str, endpoint: str, *args: str, env: dict[str, str] | None = None,
+                 log_dir: str | os.PathLike | None = None):
+        self.name = name
+        self.log_path = Path(log_dir or tempfile.mkdtemp(prefix="zenav-")) / f"{name}.log"
+        self._log = open(self.log_path, "wb")
+        cmd = [sys.executable, "-m", f"services.{name}", "--connect", endpoint, *args]
+        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env)
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log(self) -> str:
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors="replace")
+
+    def stop(self, timeout: float = 5.0) -> tuple[int | None, float]:
+        """SIGTERM, then wait; returns (exit code, seconds it took). Kills after ``timeout``."""
+        t0 = time.monotonic()
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode, time.monotonic() - t0
+
+    def __enter__(self) -> ServiceProcess:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
