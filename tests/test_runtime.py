@@ -1,0 +1,100 @@
+"""The shared runtime: config, zenoh options, stamp matching, and a node that survives bad input."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from schemas import Goal, Pose, VelocityCommand
+from services.runtime import ConfigError, StampBuffer, load_config, zenoh_options
+from services.runtime.node import Node
+from services.runtime.zconfig import DEFAULT_ENDPOINT, ZenohOptions
+from zenav.testing import Probe, wait_until
+
+
+def test_defaults_load_and_user_file_overrides_one_key(tmp_path):
+    base = load_config()
+    assert base.robot.diameter == 0.5 and base.behavior.front_trigger == 2.0
+    f = tmp_path / "mine.yaml"
+    f.write_text("behavior:\n  k1: 3.5\n")
+    cfg = load_config(f)
+    assert cfg.behavior.k1 == 3.5
+    assert cfg.behavior.k2 == base.behavior.k2  # untouched keys keep their defaults
+
+
+def test_set_override_and_errors_name_the_key(tmp_path):
+    assert load_config(overrides=["robot.max_linear=0.3"]).robot.max_linear == 0.3
+    with pytest.raises(ConfigError, match="behavior.k1x"):
+        load_config(overrides=["behavior.k1x=1"])
+    with pytest.raises(ConfigError, match="robot.diameter"):
+        load_config(overrides=["robot.diameter=-1"])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("robot: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.yaml")
+
+
+def test_zenoh_options_from_env_and_flags(monkeypatch):
+    monkeypatch.delenv("ZENOH_CONNECT", raising=False)
+    monkeypatch.delenv("ZENOH_MODE", raising=False)
+    o = zenoh_options()
+    assert o.mode == "client" and not o.scouting and not o.shm
+    assert DEFAULT_ENDPOINT in o.describe()
+    monkeypatch.setenv("ZENOH_CONNECT", "tcp/10.0.0.1:7447,tcp/10.0.0.2:7447")
+    monkeypatch.setenv("ZENAV_SCOUTING", "1")
+    o = zenoh_options()
+    assert o.connect == ["tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447"] and o.scouting
+    import argparse
+    o = zenoh_options(argparse.Namespace(connect=["tcp/127.0.0.1:9"], mode="peer", listen=None, scouting=None,
+                                         shm=None, zenoh_config=None))
+    assert o.connect == ["tcp/127.0.0.1:9"] and o.mode == "peer"
+    with pytest.raises(ValueError, match="mode"):
+        ZenohOptions(mode="bogus").to_config()
+
+
+def test_stamp_buffer_waits_for_coverage_and_interpolates():
+    buf = StampBuffer(horizon=1.0)
+    buf.add(0.0, 0.0)
+    buf.add(0.2, 2.0)
+    assert not buf.covers(0.3) and buf.covers(0.2)
+    assert buf.at(0.1, lambda a, b, f: a + f * (b - a)) == pytest.approx(1.0)
+    assert buf.at(0.2) == 2.0
+    for k in range(3, 20):
+        buf.add(k * 0.1, float(k))
+    assert len(buf) <= 11  # history older than the horizon is dropped
+    buf.add(-5.0, 0.0)     # a producer restarted: history starts over
+    assert len(buf) == 1
+
+
+def test_node_drops_bad_messages_and_keeps_serving(router):
+    got = []
+    with Node("test_node", zenoh_opts=ZenohOptions(mode="client", connect=[router.endpoint]),
+              install_signal_handlers=False) as node, Probe(router.endpoint) as probe:
+        node.subscribe("goal", Goal, got.append)
+        node.announce()
+        probe.wait_alive("test_node", timeout=10)
+        probe.put("goal", b"\x00garbage")
+        probe.put("goal", VelocityCommand(linear=1.0, angular=0.0))  # valid msgpack, wrong type
+        probe.put("goal", Goal(pose=Pose(x=1.0), id="ok"))
+        deadline = time.monotonic() + 10
+        node.spin(until=lambda: (got and node.bad_messages["robot/r1/goal"] >= 2) or time.monotonic() > deadline)
+        assert [g.id for g in got] == ["ok"]
+        assert node.bad_messages["robot/r1/goal"] == 2
+
+
+def test_sigterm_stops_a_service_within_two_seconds(router, tmp_path):
+    from zenav.testing import ServiceProcess
+
+    with Probe(router.endpoint) as probe:
+        svc = ServiceProcess("motor_bridge", router.endpoint, log_dir=tmp_path)
+        probe.wait_alive("motor_bridge", timeout=30)
+        code, took = svc.stop()
+        assert code == 0, svc.log()
+        assert took < 2.0
+        wait_until(lambda: "motor_bridge" not in probe.alive(), 5, "liveliness token to go")
