@@ -42,6 +42,30 @@ class OccupancyGrid:
         rows, cols = self.shape
         return (x0, x0 + cols * self.resolution, y0, y0 + rows * self.resolution)
 
+    @property
+    def extent_bounds(self) -> tuple[float, float, float, float]:
+        """(xmin, ymin, xmax, ymax), the order ``rasterize`` takes."""
+        xmin, xmax, ymin, ymax = self.extent
+        return (xmin, ymin, xmax, ymax)
+
+    def occupied_boxes(self) -> np.ndarray:
+        """Occupied cells merged into boxes (cx, cy, sx, sy, 0), one per horizontal run of cells in a row,
+        for building the simulator's walls from a map (thousands of boxes, not one per cell)."""
+        occ = self.data == OCCUPIED
+        rows = []
+        for r in np.flatnonzero(occ.any(axis=1)):
+            line = np.concatenate(([False], occ[r], [False])).astype(np.int8)
+            edges = np.flatnonzero(np.diff(line))
+            starts, ends = edges[0::2], edges[1::2]
+            rows.append(np.column_stack((np.full(len(starts), r), starts, ends)))
+        if not rows:
+            return np.zeros((0, 5))
+        runs = np.vstack(rows).astype(np.float64)
+        res = self.resolution
+        cx = self.origin[0] + (runs[:, 1] + runs[:, 2]) / 2 * res
+        cy = self.origin[1] + (runs[:, 0] + 0.5) * res
+        return np.column_stack((cx, cy, (runs[:, 2] - runs[:, 1]) * res, np.full(len(runs), res), np.zeros(len(runs))))
+
     def world_to_cell(self, xy) -> np.ndarray:
         """World (x, y) points -> integer (row, col) cells (may lie outside the grid)."""
         p = np.atleast_2d(np.asarray(xy, dtype=np.float64))
@@ -66,7 +90,7 @@ class OccupancyGrid:
 
 
 def rasterize(boxes: np.ndarray, circles: np.ndarray, bounds: tuple[float, float, float, float],
-              resolution: float, source: str = "") -> OccupancyGrid:
+              resolution: float, source: str = "", polygons: list[np.ndarray] = ()) -> OccupancyGrid:
     """Cells whose centre lies within half a cell of any box or circle are occupied; the rest free.
 
     ``bounds`` = (xmin, ymin, xmax, ymax) of the grid. Half a cell of slack means a thin wall is never
@@ -85,5 +109,13 @@ def rasterize(boxes: np.ndarray, circles: np.ndarray, bounds: tuple[float, float
         part = centres[i:i + chunk]
         d = np.minimum(distance_to_boxes(part, boxes), distance_to_circles(part, circles))
         occupied[i:i + chunk] = d <= slack
+    if polygons:
+        from matplotlib.path import Path as MplPath
+
+        for poly in polygons:
+            # Inside, or within half a cell of the outline (radius > 0 grows a counter-clockwise path).
+            path = MplPath(np.vstack((poly, poly[:1])), closed=True)
+            inside = path.contains_points(centres, radius=slack) | path.contains_points(centres, radius=-slack)
+            occupied |= inside
     grid.data[occupied.reshape(rows, cols)] = OCCUPIED
     return grid

@@ -72,6 +72,7 @@ class Recorder:
         self.truth: list[SimTruth] = []
         self.states: list[BehaviorState] = []
         self.status: NavStatus | None = None
+        self.terminal: NavStatus | None = None    # the first succeeded/failed status
         self.plans: list[PathMsg] = []
         self.bad: int = 0
         self._subs = []
@@ -89,6 +90,8 @@ class Recorder:
             with self.lock:
                 if sink is None:
                     self.status = msg  # type: ignore[assignment]
+                    if self.terminal is None and msg.state in (NavState.SUCCEEDED, NavState.FAILED):
+                        self.terminal = msg  # type: ignore[assignment]
                 else:
                     sink.append(msg)
         return on_sample
@@ -166,6 +169,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
 
     goal_id = f"{scenario.name}-goal"
     t_wall0 = time.monotonic()
+    end_stamp: list[float | None] = [None]   # stamp of the status that ended the run
     try:
         sim_mode = "--lockstep" if opts.mode == "lockstep" else "--realtime"
         scen_arg = ["--scenario", scenario.path or scenario.name]
@@ -209,10 +213,15 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
             truth, state, status = recorder.latest()
             if progress:
                 progress(truth, state, status, sup)
+            with recorder.lock:
+                terminal = recorder.terminal
+            if terminal is not None and terminal.goal_id == goal_id:
+                status = terminal
             if status is not None and status.goal_id == goal_id and status.state in (NavState.SUCCEEDED, NavState.FAILED):
                 result.reason = status.state.value + (f": {status.message}" if status.state == NavState.FAILED else "")
                 result.success = status.state == NavState.SUCCEEDED
                 result.failed = not result.success
+                end_stamp[0] = status.stamp
                 return True
             if truth is not None and truth.stamp - t_sim0 > scenario.time_limit:
                 result.timeout = True
@@ -226,6 +235,10 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
 
         try:
             wait(finished, wall_limit, "the robot to finish")
+            if end_stamp[0] is not None:
+                # The ground truth of the final step is in flight on another key: let it land.
+                wait(lambda: recorder.latest()[0] is not None and recorder.latest()[0].stamp >= end_stamp[0],
+                     5.0, "the last ground-truth message")
         except TimeoutError as exc:
             result.timeout = True
             result.reason = f"wall-clock limit: {exc}"
@@ -246,12 +259,22 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         for p in publishers.values():
             p.undeclare()
         session.close()
-    _finish(result, recorder, scenario)
+    _finish(result, recorder, end_stamp[0])
     return result
 
 
-def _finish(result: RunResult, rec: Recorder, scenario: Scenario) -> None:
-    truth = rec.truth
+def _finish(result: RunResult, rec: Recorder, end_stamp: float | None) -> None:
+    # One row per simulator step: while held at t = 0 the simulator repeats its state for late joiners.
+    seen_steps: set[int] = set()
+    truth = []
+    for t in rec.truth:
+        # The run ends at the decision that declared it over; steps the simulator made while the
+        # launcher was stopping it are not part of it (so two lockstep runs compare row for row).
+        if end_stamp is not None and t.stamp > end_stamp + 1e-9:
+            break
+        if t.step not in seen_steps:
+            seen_steps.add(t.step)
+            truth.append(t)
     if not truth:
         return
     # Behavior states in stamp order, so each truth row gets the module active at its time.

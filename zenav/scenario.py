@@ -45,29 +45,40 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
 
-class Wall(_Model):
+class _Obstacle(_Model):
+    unknown: bool = False      # true: in the world, but not on the planner's map (a U-trap it cannot see)
+    label: str = ""            # what it stands for (cabinet, dustbin); shown in docs and plots only
+
+
+class Wall(_Obstacle):
     start: XY = Field(alias="from")
     end: XY = Field(alias="to")
     thickness: Positive = 0.1
 
 
-class Box(_Model):
+class Box(_Obstacle):
     at: XY
     size: tuple[Positive, Positive]
     yaw: Finite = 0.0
 
 
-class Cylinder(_Model):
+class Cylinder(_Obstacle):
     at: XY
     radius: Positive
 
 
+class PolygonShape(_Obstacle):
+    points: Annotated[list[XY], Field(min_length=3)]
+
+
 class World(_Model):
+    map: str | None = None     # a map_server YAML: its occupied cells are walls (path relative to the scenario)
     bounds: tuple[Finite, Finite, Finite, Finite] | None = None
     wall_thickness: Positive = 0.1
     walls: list[Wall] = []
     boxes: list[Box] = []
     cylinders: list[Cylinder] = []
+    polygons: list[PolygonShape] = []
 
     @model_validator(mode="after")
     def _bounds_ordered(self):
@@ -125,6 +136,38 @@ class Robot(_Model):
     start: XYYaw
 
 
+class Pause(_Model):
+    at: Annotated[int, Field(ge=0)]          # index of the waypoint where the obstacle stops
+    duration: Positive                       # s
+
+
+class MovingObstacle(_Model):
+    """A circle (a person) walking a waypoint path at ``speed``, looping or back and forth."""
+
+    radius: Positive = 0.25
+    speed: Positive = 0.8
+    waypoints: Annotated[list[XY], Field(min_length=2)]
+    loop: bool = True                        # true: last -> first; false: back and forth
+    pauses: list[Pause] = []
+    start_delay: Annotated[float, Field(ge=0)] = 0.0   # s standing at the first waypoint at t = 0
+    label: str = ""
+
+
+class PlannerSpec(_Model):
+    """What the planner is given. ``map: same`` is the world's own map with every obstacle not marked
+    ``unknown``; a path gives it another map_server map (MRPB's partially-unknown office)."""
+
+    map: str = "same"
+
+
+class Corridor(_Model):
+    """A stretch where the robot should keep to the centre line (for the centre-offset metric)."""
+
+    start: XY = Field(alias="from")
+    end: XY = Field(alias="to")
+    width: Positive
+
+
 class GoalSpec(_Model):
     pose: XYYaw
     tolerance: Positive = 0.3
@@ -137,16 +180,29 @@ class Scenario(_Model):
     robot: Robot
     goal: GoalSpec
     laser: Laser = Laser()
+    planner: PlannerSpec = PlannerSpec()
+    moving: list[MovingObstacle] = []
+    corridors: list[Corridor] = []
     seed: int = 0
     time_limit: Positive = 120.0
     path: str = ""       # file it was loaded from (set by load)
 
+    def resolve_path(self, p: str) -> Path:
+        """A path from the scenario file, relative to the file's folder; ``$ZENAV_DATA`` expands."""
+        import os
+
+        q = Path(os.path.expandvars(p)).expanduser()
+        if not q.is_absolute() and self.path:
+            q = Path(self.path).parent / q
+        return q
+
     # -- derived geometry -----------------------------------------------------------------------------
-    def boxes(self) -> np.ndarray:
-        """All static boxes including walls and bounds, as (cx, cy, sx, sy, yaw) rows."""
+    def boxes(self, known_only: bool = False) -> np.ndarray:
+        """Static boxes including walls and bounds, as (cx, cy, sx, sy, yaw) rows (not the map's cells).
+        ``known_only``: leave out obstacles marked ``unknown`` (the planner's view)."""
         w = self.world
-        rows = [(b.at[0], b.at[1], b.size[0], b.size[1], b.yaw) for b in w.boxes]
-        rows += [segment_box(*wl.start, *wl.end, wl.thickness) for wl in w.walls]
+        rows = [(b.at[0], b.at[1], b.size[0], b.size[1], b.yaw) for b in w.boxes if not (known_only and b.unknown)]
+        rows += [segment_box(*wl.start, *wl.end, wl.thickness) for wl in w.walls if not (known_only and wl.unknown)]
         if w.bounds is not None:
             xmin, ymin, xmax, ymax = w.bounds
             t = w.wall_thickness
@@ -159,9 +215,20 @@ class Scenario(_Model):
                 rows.append(segment_box(x0 + off[0], y0 + off[1], x1 + off[0], y1 + off[1], t))
         return np.array(rows, dtype=np.float64).reshape(-1, 5)
 
-    def circles(self) -> np.ndarray:
-        return np.array([(c.at[0], c.at[1], c.radius) for c in self.world.cylinders],
-                        dtype=np.float64).reshape(-1, 3)
+    def circles(self, known_only: bool = False) -> np.ndarray:
+        return np.array([(c.at[0], c.at[1], c.radius) for c in self.world.cylinders
+                         if not (known_only and c.unknown)], dtype=np.float64).reshape(-1, 3)
+
+    def polygons(self, known_only: bool = False) -> list[np.ndarray]:
+        return [np.array(p.points, dtype=np.float64) for p in self.world.polygons if not (known_only and p.unknown)]
+
+    def world_map(self) -> OccupancyGrid | None:
+        """The world's map_server map, if it has one."""
+        if self.world.map is None:
+            return None
+        from .mapio import load_map_yaml
+
+        return load_map_yaml(self.resolve_path(self.world.map))
 
     def extent(self, margin: float = 0.5) -> tuple[float, float, float, float]:
         """(xmin, ymin, xmax, ymax) covering the world, start and goal, plus a margin."""
@@ -173,12 +240,27 @@ class Scenario(_Model):
             pts += list(map(tuple, box_corners(*bx)))
         for c in self.circles():
             pts += [(c[0] - c[2], c[1] - c[2]), (c[0] + c[2], c[1] + c[2])]
+        for poly in self.polygons():
+            pts += list(map(tuple, poly))
         a = np.array(pts, dtype=np.float64)
         return (a[:, 0].min() - margin, a[:, 1].min() - margin, a[:, 0].max() + margin, a[:, 1].max() + margin)
 
     def planner_grid(self, resolution: float) -> OccupancyGrid:
-        """The map the planner is given: the world's primitives rasterized at ``resolution``."""
-        return rasterize(self.boxes(), self.circles(), self.extent(), resolution, source=self.path or self.name)
+        """The map the planner is given: ``planner.map`` if it names a file; else the world's map (if any)
+        with the known primitives drawn in, or the known primitives rasterized at ``resolution``."""
+        from .mapio import load_map_yaml
+
+        if self.planner.map != "same":
+            return load_map_yaml(self.resolve_path(self.planner.map))
+        base = self.world_map()
+        boxes, circles, polys = self.boxes(known_only=True), self.circles(known_only=True), self.polygons(True)
+        if base is None:
+            return rasterize(boxes, circles, self.extent(), resolution, source=self.path or self.name,
+                             polygons=polys)
+        if len(boxes) or len(circles) or polys:
+            drawn = rasterize(boxes, circles, base.extent_bounds, base.resolution, polygons=polys)
+            base.data[drawn.data == 100] = 100
+        return base
 
 
 BUILTIN = resources.files("zenav") / "scenarios"

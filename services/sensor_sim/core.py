@@ -18,7 +18,7 @@ import numpy as np
 
 from services.runtime.config import NavConfig
 from zenav.geometry import relative, wrap
-from zenav.scenario import Scenario
+from zenav.scenario import MovingObstacle, Scenario
 
 from .world import World
 
@@ -41,6 +41,45 @@ def integrate(pose: tuple[float, float, float], v: float, w: float, dt: float) -
             float(wrap(yaw2)))
 
 
+class MoverTrack:
+    """Where a moving obstacle is at time t: waypoint legs at its speed, pauses, loop or back and forth."""
+
+    def __init__(self, spec: MovingObstacle):
+        pts = [np.asarray(p, dtype=np.float64) for p in spec.waypoints]
+        order = list(range(len(pts)))
+        if spec.loop:
+            order.append(0)
+        else:
+            order += list(range(len(pts) - 2, -1, -1))
+        pause_at = {p.at: p.duration for p in spec.pauses}
+        # Timeline of legs (t0, t1, p0, p1); a pause is a leg that does not move.
+        self.legs: list[tuple[float, float, np.ndarray, np.ndarray]] = []
+        t = 0.0
+        if spec.start_delay > 0:
+            self.legs.append((t, t + spec.start_delay, pts[0], pts[0]))
+            t += spec.start_delay
+        self.cycle_start = t
+        for a, b in zip(order, order[1:]):
+            if a in pause_at:
+                self.legs.append((t, t + pause_at[a], pts[a], pts[a]))
+                t += pause_at[a]
+            d = float(np.hypot(*(pts[b] - pts[a])))
+            if d > 0:
+                self.legs.append((t, t + d / spec.speed, pts[a], pts[b]))
+                t += d / spec.speed
+        self.cycle = t - self.cycle_start
+        self.radius = spec.radius
+
+    def position(self, t: float) -> np.ndarray:
+        if t >= self.cycle_start and self.cycle > 0:
+            t = self.cycle_start + (t - self.cycle_start) % self.cycle
+        for t0, t1, p0, p1 in self.legs:
+            if t <= t1:
+                f = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+                return p0 + min(max(f, 0.0), 1.0) * (p1 - p0)
+        return self.legs[-1][3]
+
+
 class Simulation:
     def __init__(self, scenario: Scenario, config: NavConfig, world: World | None = None):
         self.scenario = scenario
@@ -60,6 +99,8 @@ class Simulation:
         self.collisions = 0
         self.min_clearance = math.inf
         self.substep = 1.0 / config.sim.physics_rate
+        self.movers = [MoverTrack(m) for m in scenario.moving]
+        self._place_movers()
         self.clearance = self.world.clearance(self.pose)
         if self.clearance <= 0:
             raise ValueError(f"scenario {scenario.name}: the robot's start {self.start} overlaps an obstacle")
@@ -79,7 +120,17 @@ class Simulation:
         for _ in range(steps):
             self._substep(h)
 
+    def moving_obstacles(self) -> np.ndarray:
+        """Current circles (x, y, r) of the moving obstacles."""
+        return np.array([(*m.position(self.time), m.radius) for m in self.movers], dtype=np.float64).reshape(-1, 3)
+
+    def _place_movers(self) -> None:
+        if self.movers:
+            self.world.set_moving(self.moving_obstacles()[:, :2])
+
     def _substep(self, h: float) -> None:
+        self.time += h
+        self._place_movers()
         v, w = self.cmd
         candidate = integrate(self.pose, v, w, h)
         clearance = self.world.clearance(candidate)
@@ -98,7 +149,6 @@ class Simulation:
             self.bumped = False
             self.clearance = clearance
         self.min_clearance = min(self.min_clearance, self.clearance)
-        self.time += h
         self.step_count += 1
 
     # -- sensing ------------------------------------------------------------------------------------------

@@ -78,7 +78,8 @@ class SensorSimService:
         self.pub_pose.put(Pose2D(stamp=t, seq=seq, pose=Pose(x=mx, y=my, yaw=myaw)))
         self.pub_truth.put(SimTruth(stamp=t, seq=seq, pose=Pose(x=mx, y=my, yaw=myaw), linear=v, angular=w,
                                     step=seq, in_collision=sim.in_collision, collisions=sim.collisions,
-                                    clearance=max(0.0, sim.clearance), lockstep_timeouts=self.timeouts))
+                                    clearance=max(0.0, sim.clearance), lockstep_timeouts=self.timeouts,
+                                    obstacles=sim.moving_obstacles().astype("float32") if sim.movers else None))
         self.pub_clock.put(SimClock(stamp=t, seq=seq, step=seq, lockstep=self.lockstep, timeouts=self.timeouts))
 
     def publish_scan(self) -> None:

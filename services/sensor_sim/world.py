@@ -22,8 +22,16 @@ CYLINDER_SIDES = 32      # prism sides; a 0.3 m pillar is then within 1.5 mm of 
 ROBOT_HEIGHT = 0.5
 
 
-def _mesh(boxes: np.ndarray, circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Triangle mesh (vertices, indices) of extruded boxes and circle prisms, outward normals."""
+def _ccw(outline: np.ndarray) -> np.ndarray:
+    x, y = outline[:, 0], outline[:, 1]
+    area2 = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
+    return outline if area2 > 0 else outline[::-1]
+
+
+def _mesh(boxes: np.ndarray, circles: np.ndarray,
+          polygons: list[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """Triangle mesh (vertices, indices) of extruded boxes, circle prisms and polygon prisms.
+    (Caps are fans, exact for convex outlines; rays are horizontal, so only the side walls matter.)"""
     verts: list[np.ndarray] = []
     tris: list[np.ndarray] = []
     base = 0
@@ -44,7 +52,9 @@ def _mesh(boxes: np.ndarray, circles: np.ndarray) -> tuple[np.ndarray, np.ndarra
         base += 2 * n
 
     for b in boxes:
-        prism(box_corners(*b)[::-1])  # corners come counter-clockwise after reversal
+        prism(_ccw(box_corners(*b)))
+    for poly in polygons:
+        prism(_ccw(np.asarray(poly, dtype=np.float64)))
     a = np.linspace(0.0, 2 * math.pi, CYLINDER_SIDES, endpoint=False)
     for x, y, r in circles:
         # Circumscribed polygon: the prism never lies inside the true circle, so no ray passes through it.
@@ -61,11 +71,14 @@ class World:
     def __init__(self, scenario: Scenario, robot_radius: float):
         self.scenario = scenario
         self.robot_radius = robot_radius
-        self.boxes = scenario.boxes()
+        grid = scenario.world_map()
+        map_boxes = grid.occupied_boxes() if grid is not None else np.zeros((0, 5))
+        self.boxes = np.vstack((scenario.boxes(), map_boxes))
         self.circles = scenario.circles()
+        self.polygons = scenario.polygons()
         self.client = pb.connect(pb.DIRECT)
         self.static_body = -1
-        vertices, indices = _mesh(self.boxes, self.circles)
+        vertices, indices = _mesh(self.boxes, self.circles, self.polygons)
         if len(indices):
             shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=vertices.tolist(),
                                             indices=indices.ravel().tolist(),
@@ -80,6 +93,20 @@ class World:
         pb.setCollisionFilterGroupMask(self.robot_body, -1, ROBOT_GROUP, WORLD_GROUP,
                                        physicsClientId=self.client)
         self._ray_cache: tuple[LaserProfile, np.ndarray, np.ndarray] | None = None
+        # Moving obstacles: one cylinder body each, repositioned by set_moving().
+        self.moving_bodies = []
+        for spec in scenario.moving:
+            shape = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=spec.radius, height=OBSTACLE_HEIGHT,
+                                            physicsClientId=self.client)
+            body = pb.createMultiBody(0, shape, basePosition=[0, 0, -10.0], physicsClientId=self.client)
+            pb.setCollisionFilterGroupMask(body, -1, WORLD_GROUP, 0xFFFF, physicsClientId=self.client)
+            self.moving_bodies.append(body)
+
+    def set_moving(self, positions: np.ndarray) -> None:
+        """Place the moving obstacles at ``positions`` (M x 2)."""
+        for body, (x, y) in zip(self.moving_bodies, positions):
+            pb.resetBasePositionAndOrientation(body, [x, y, OBSTACLE_HEIGHT / 2], [0, 0, 0, 1],
+                                               physicsClientId=self.client)
 
     def close(self) -> None:
         if self.client is not None and pb.isConnected(self.client):
@@ -95,11 +122,12 @@ class World:
     def clearance(self, pose: tuple[float, float, float], cap: float = 1.0) -> float:
         """Distance from the robot's edge to the nearest static obstacle, capped at ``cap``;
         negative when they overlap (penetration depth)."""
-        if self.static_body < 0:
-            return cap
         self.set_robot_pose(pose)
-        pts = pb.getClosestPoints(self.robot_body, self.static_body, cap, physicsClientId=self.client)
-        return min((p[8] for p in pts), default=cap)
+        best = cap
+        for body in ([self.static_body] if self.static_body >= 0 else []) + self.moving_bodies:
+            pts = pb.getClosestPoints(self.robot_body, body, cap, physicsClientId=self.client)
+            best = min(best, min((p[8] for p in pts), default=cap))
+        return best
 
     def in_collision(self, pose: tuple[float, float, float]) -> bool:
         return self.clearance(pose, cap=0.05) <= 0.0
@@ -124,7 +152,7 @@ class World:
         cy, sy = math.cos(ly_yaw), math.sin(ly_yaw)
         world_dirs = np.column_stack((cy * dirs[:, 0] - sy * dirs[:, 1], sy * dirs[:, 0] + cy * dirs[:, 1]))
         n = len(world_dirs)
-        if self.static_body < 0:
+        if self.static_body < 0 and not self.moving_bodies:
             return np.full(n, np.inf, np.float32)
         z = profile.height
         start = np.column_stack((np.full(n, lx), np.full(n, ly), np.full(n, z)))
