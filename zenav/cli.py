@@ -20,7 +20,7 @@ SERVICE_NAMES = ("sensor_sim", "motor_bridge", "local_map", "behavior", "planner
 def cmd_up(args: argparse.Namespace) -> int:
     from zenav import scenario as scenario_mod
     from zenav.plot import plot_run
-    from zenav.run import StackOptions, run_scenario
+    from zenav.run import StackError, StackOptions, run_scenario
 
     try:
         scen = scenario_mod.load(args.scenario)
@@ -64,6 +64,9 @@ def cmd_up(args: argparse.Namespace) -> int:
           flush=True)
     try:
         result = run_scenario(scen, opts, progress=progress, should_stop=lambda: stop["flag"])
+    except StackError as exc:
+        print(f"zenav up: {exc}", file=sys.stderr)
+        return 2
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -125,17 +125,27 @@ class Interrupted(Exception):
     pass
 
 
+class StackError(RuntimeError):
+    """The stack could not be started at all (the router's port is taken, the router is unreachable)."""
+
+
 def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | None = None,
                  should_stop: Callable[[], bool] = lambda: False) -> RunResult:
     """Run ``scenario`` end to end and return what happened; never raises for a failed run."""
     result = RunResult(scenario=scenario.name, mode=opts.mode)
     robot_keys = Keys(opts.robot)
-    if opts.connect:
-        endpoint = opts.connect
-        session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).to_config())
-    else:
-        endpoint = f"tcp/127.0.0.1:{opts.port}"
-        session = zenoh.open(router_options([endpoint]).to_config())
+    try:
+        if opts.connect:
+            endpoint = opts.connect
+            session = zenoh.open(ZenohOptions(mode="client", connect=[endpoint]).to_config())
+        else:
+            endpoint = f"tcp/127.0.0.1:{opts.port}"
+            session = zenoh.open(router_options([endpoint]).to_config())
+    except zenoh.ZError as exc:
+        if opts.connect:
+            raise StackError(f"cannot reach the router at {opts.connect}: {exc}") from None
+        raise StackError(f"cannot start the embedded router on {endpoint} (is another router or zenav up "
+                         f"running there? use --port or --connect): {str(exc).split(' at /')[0]}") from None
     common = ["--robot", opts.robot, *(["--config", opts.config] if opts.config else [])]
     for o in opts.overrides:
         common += ["--set", o]
