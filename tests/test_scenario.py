@@ -1,5 +1,6 @@
 """Scenario files: validation errors name the field, worlds from maps, unknown obstacles, moving people."""
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -102,4 +103,21 @@ def test_moving_obstacles_are_seen_by_the_laser():
     assert sim.scan().ranges[90] == pytest.approx(4 - 0.3 - 1, abs=0.01)
     sim.advance(1.0)                                      # the person walked 1 m away
     assert sim.scan().ranges[90] == pytest.approx(5 - 0.3 - 1, abs=0.01)
+    sim.close()
+
+
+def test_a_person_with_a_yield_distance_stops_short_of_the_robot_and_walks_on_when_it_has_gone():
+    s = Scenario.model_validate({"name": "y", "world": {"bounds": [0, 0, 10, 4]}, "robot": {"start": [5, 2, 0]},
+                                 "goal": {"pose": [9, 2, 0]},
+                                 "moving": [{"radius": 0.25, "speed": 1.0, "waypoints": [[5, 0.3], [5, 3.7]],
+                                             "loop": False, "yield_distance": 0.2}]})
+    sim = Simulation(s, load_config())
+    for _ in range(30):
+        sim.advance(0.1)
+    person = sim.moving_obstacles()[0]
+    gap = math.hypot(person[0] - 5, person[1] - 2) - 0.25 - 0.25
+    assert 0.15 < gap < 0.25 and sim.collisions == 0      # waiting just short of the robot
+    sim.pose = (8.0, 2.0, 0.0)                             # the robot has moved on
+    sim.advance(2.0)
+    assert sim.moving_obstacles()[0][1] > 2.5               # and so does the person
     sim.close()

@@ -24,7 +24,7 @@ def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajec
              modules: list[str] | None = None, plan: np.ndarray | None = None,
              start: tuple[float, float, float] | None = None, goal: tuple[float, float, float] | None = None,
              goal_tolerance: float = 0.3, collisions: np.ndarray | None = None, robot_radius: float = 0.25,
-             grid=None, title: str = "", moving: np.ndarray | None = None) -> Path:
+             grid=None, title: str = "", moving: list | None = None) -> Path:
     """Write the picture; ``trajectory`` is N x 2+ (x, y, ...), ``modules`` the active module per row."""
     fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
     if grid is not None:
@@ -36,9 +36,12 @@ def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajec
         ax.add_patch(Polygon(box_corners(*b), closed=True, fc="#555555", ec="#333333", lw=0.5))
     for x, y, r in np.asarray(circles).reshape(-1, 3):
         ax.add_patch(Circle((x, y), r, fc="#555555", ec="#333333", lw=0.5))
-    if moving is not None and len(moving):
-        for x, y, r in np.asarray(moving).reshape(-1, 3):
-            ax.add_patch(Circle((x, y), r, fc="none", ec="#aa5500", lw=0.5, alpha=0.3))
+    for i, m in enumerate(moving or []):
+        # A moving obstacle: its walking path, and its circle where it starts.
+        wp = np.asarray(m.waypoints, dtype=float)
+        closed = np.vstack((wp, wp[:1])) if m.loop else wp
+        ax.plot(closed[:, 0], closed[:, 1], ls=":", lw=1.0, color="#aa5500", label="person's path" if i == 0 else None)
+        ax.add_patch(Circle(tuple(wp[0]), m.radius, fc="#f4c28f", ec="#aa5500", lw=0.8, alpha=0.7))
     if plan is not None and len(plan):
         ax.plot(plan[:, 0], plan[:, 1], ls="--", lw=1.0, color="#444444", label="global plan")
     traj = np.asarray(trajectory)

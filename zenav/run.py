@@ -309,6 +309,8 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None) -> None:
     result.lockstep_timeouts = int(truth[-1].lockstep_timeouts)
     if result.collisions:
         result.success = False
+        result.reason = (f"{result.collisions} collision(s)" +
+                         (f" ({result.reason})" if result.reason else ""))
     switches = 0
     for a, b in zip(states, states[1:]):
         if a.module != b.module:

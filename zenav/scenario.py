@@ -150,6 +150,10 @@ class MovingObstacle(_Model):
     loop: bool = True                        # true: last -> first; false: back and forth
     pauses: list[Pause] = []
     start_delay: Annotated[float, Field(ge=0)] = 0.0   # s standing at the first waypoint at t = 0
+    # People step aside for nobody but do not walk into a robot: with a yield distance > 0 the person
+    # stands still while its next step would bring it closer than this (edge to edge) to the robot ahead
+    # of it. 0 = walks on regardless (a blind obstacle).
+    yield_distance: Annotated[float, Field(ge=0)] = 0.0
     label: str = ""
 
 

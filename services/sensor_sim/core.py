@@ -69,6 +69,19 @@ class MoverTrack:
                 t += d / spec.speed
         self.cycle = t - self.cycle_start
         self.radius = spec.radius
+        self.yield_distance = spec.yield_distance
+        self.clock = 0.0          # the person's own time along its track (stands still while yielding)
+
+    def step(self, h: float, robot_xy: tuple[float, float], robot_radius: float) -> None:
+        """Walk on by ``h`` seconds unless that step would come within the yield distance of the robot
+        while heading toward it."""
+        if self.yield_distance > 0:
+            here, there = self.position(self.clock), self.position(self.clock + h)
+            to_robot = np.asarray(robot_xy) - here
+            gap = float(np.hypot(*(np.asarray(robot_xy) - there))) - self.radius - robot_radius
+            if gap < self.yield_distance and float(np.dot(there - here, to_robot)) > 0:
+                return
+        self.clock += h
 
     def position(self, t: float) -> np.ndarray:
         if t >= self.cycle_start and self.cycle > 0:
@@ -122,7 +135,7 @@ class Simulation:
 
     def moving_obstacles(self) -> np.ndarray:
         """Current circles (x, y, r) of the moving obstacles."""
-        return np.array([(*m.position(self.time), m.radius) for m in self.movers], dtype=np.float64).reshape(-1, 3)
+        return np.array([(*m.position(m.clock), m.radius) for m in self.movers], dtype=np.float64).reshape(-1, 3)
 
     def _place_movers(self) -> None:
         if self.movers:
@@ -130,6 +143,8 @@ class Simulation:
 
     def _substep(self, h: float) -> None:
         self.time += h
+        for m in self.movers:
+            m.step(h, self.pose[:2], self.world.robot_radius)
         self._place_movers()
         v, w = self.cmd
         candidate = integrate(self.pose, v, w, h)
