@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 DEFAULTS_FILE = Path(__file__).with_name("defaults.yaml")
 
@@ -47,6 +47,7 @@ class LocalMapConfig(_Section):
     size: float = Pos
     memory: float = Pos
     clear_margin: float = NonNeg
+    clear_on_max_range: bool
     odom_wait: float = NonNeg
 
 
@@ -63,11 +64,29 @@ class BehaviorConfig(_Section):
     k2: float = NonNeg
     k3: float = NonNeg
     cluster_distance: float = Pos
+    gap_range: float = Pos
+    histogram_bins: int = Field(ge=8)
+    wide_gap: float = Pos
     safety_margin: float = NonNeg
+    min_margin: float = NonNeg
+    adjust_iterations: int = Field(ge=1)
     cfm_threshold: float = Pos
+    cfm_passage: float = Pos
+    cfm_lookahead: float = Pos
+    register_range: float = Pos
     hysteresis_cycles: int = Field(ge=1)
     replan_timeout: float = Pos
     wait_retry: float = Pos
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.min_margin > self.safety_margin:
+            raise ValueError(f"behavior.min_margin ({self.min_margin}) must not exceed "
+                             f"behavior.safety_margin ({self.safety_margin})")
+        if self.stop_distance >= self.slow_distance:
+            raise ValueError(f"behavior.stop_distance ({self.stop_distance}) must be below "
+                             f"behavior.slow_distance ({self.slow_distance})")
+        return self
 
 
 class PlannerConfig(_Section):

@@ -20,26 +20,43 @@ local_map:
   size: 8.0                   # m; side of the square window around the robot
   memory: 4.0                 # s; points not re-seen by the laser fade after this long
   clear_margin: 0.10          # m; a point is seen through when a beam passes it by this much farther
+                              #   (two cells: range noise and cell rounding never clear a real obstacle)
+  clear_on_max_range: true    # a beam with no return (inf or >= range_max) clears up to range_max;
+                              #   false for lasers whose dropouts read as max range
   odom_wait: 0.5              # s (by stamps) to wait for odometry at a scan's stamp before using the latest
 
 behavior:
+  # Every gain and threshold of the five-behavior selector; docs/behavior.md explains each choice.
   controller: kang2008        # kang2008 = the paper's five-behavior selector; dwa = the baseline
-  lookahead: 0.8              # m along the global path for GTM's target point
-  front_trigger: 2.0          # m; a front obstacle closer than this starts FSTM (paper: 2 m)
-  front_width: 0.6            # m; corridor width ahead used to measure the front distance
+  lookahead: 0.8              # m along the global path for GTM's target point (1.6 s at full speed)
+  front_trigger: 2.0          # m; an obstacle on the path closer than this starts FSTM (paper: 2 m);
+                              #   also the horizon of the path check and of FSTM's goal direction
+  front_width: 0.5            # m; width of the strip ahead whose nearest point is the "front distance"
+                              #   (the robot's diameter: what it sweeps driving straight)
   stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here
   slow_distance: 1.0          # m between the robot's edge and the obstacle ahead: full speed beyond
   heading_gain: 2.0           # w = gain * heading error, clipped to max_angular
   turn_in_place: 1.0          # rad; heading errors above this turn on the spot before driving
-  k1: 1.0                     # FSTM cost weight: |theta_goal - theta_gap|
-  k2: 0.5                     # FSTM cost weight: |theta_gap - 90 deg| (prefer straight ahead)
+  k1: 1.0                     # FSTM cost weight: |theta_goal - theta_gap|   (go where the goal is)
+  k2: 0.5                     # FSTM cost weight: |theta_gap - 90 deg|       (prefer straight ahead)
   k3: 0.3                     # FSTM cost weight: |theta_gap - theta_previous| (keep the choice)
-  cluster_distance: 0.55      # m; points closer than this share a cluster (robot diameter + 5 cm)
-  safety_margin: 0.05         # m added to the robot radius for path clearance checks
+  cluster_distance: 0.55      # m; points closer than this share a cluster: no gap narrower than the
+                              #   robot + 2 x min_margin can appear (0.45 m merges, 0.6 m separates)
+  gap_range: 3.0              # m; FSTM looks for gaps among the points within this distance
+  histogram_bins: 360         # bearings of the distance histogram FSTM clusters (1 deg each)
+  wide_gap: 1.2               # m; a gap wider than this offers its two sides and the goal direction
+                              #   (each a clearance inside its edges) instead of its centre only
+  safety_margin: 0.10         # m added to the robot radius: the clearance FSTM's path aims for
+  min_margin: 0.02            # m added to the robot radius: the least clearance accepted, in passages
+                              #   the paper passes (0.6 m for the 0.5 m robot); also the GTM path check
+  adjust_iterations: 12       # most P_col/P_count bends per FSTM candidate before it is rejected
   cfm_threshold: 0.45         # m from the robot's centre to a lateral obstacle that starts CFM
+  cfm_passage: 1.2            # m; CFM centres only between lateral points closer together than this
+  cfm_lookahead: 0.5          # m ahead along the passage of CFM's target point P_c
+  register_range: 3.0         # m; PRM sends the front obstacles within this distance to the planner
   hysteresis_cycles: 3        # cycles a new module must be wanted before the selector switches
   replan_timeout: 1.0         # s to wait for planner/replan
-  wait_retry: 1.0             # s between WM's checks for a gap or a path
+  wait_retry: 1.0             # s (by stamps) between PRM's/WM's calls to the planner
 
 planner:
   resolution: 0.05            # m per cell of the planner's grid for primitive worlds

@@ -1,0 +1,141 @@
+"""Planner figures: plan time on every MRPB start/goal test, replan cost, and the replan round trip over Zenoh.
+
+    .venv/bin/python bench/bench_planner.py [--repeats 20] [--queries 100] [--skip-zenoh]
+
+Plan time is PlannerCore.plan() (cost update, search, smoothing) on the 380 x 380 cell, 0.1 m MRPB maps.
+The round trip is a real ``python -m services.planner --map maze`` process behind an in-process router,
+asked by a client session; "beyond plan" is the round trip minus the plan_time the reply reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from schemas import Keys, Pose, ReplanReply, ReplanRequest, keys  # noqa: E402
+from services.planner.core import PlannerCore  # noqa: E402
+from services.runtime import load_config  # noqa: E402
+from zenav.mapio import load_map_yaml, load_mrpb_tests  # noqa: E402
+
+MRPB = ROOT.parent / "shared" / "data" / "mrpb"
+
+
+def ms(values) -> str:
+    a = np.asarray(values) * 1e3
+    return f"median {np.median(a):6.2f}  p99 {np.percentile(a, 99):6.2f}  max {a.max():6.2f} ms"
+
+
+def wall_across(poses: np.ndarray, ahead: float, width: float = 1.2) -> np.ndarray:
+    """Points of a wall ``width`` wide across the path, ``ahead`` metres along it (what PRM sends)."""
+    xy = poses[:, :2]
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    along = np.concatenate([[0.0], np.cumsum(seg)])
+    k = int(np.clip(np.searchsorted(along, ahead), 1, len(xy) - 1))
+    d = (xy[k] - xy[k - 1]) / max(seg[k - 1], 1e-9)
+    at = xy[k - 1] + d * (ahead - along[k - 1])
+    normal = np.array([-d[1], d[0]])
+    return at + np.outer(np.linspace(-width / 2, width / 2, 25), normal)
+
+
+def bench_plans(repeats: int) -> None:
+    cfg = load_config()
+    print(f"== plan time on MRPB maps ({repeats} repeats per test; robot radius {cfg.robot.radius} m)")
+    print(f"{'map':34s}{'test':>5s}{'status':>8s}{'length m':>10s}{'poses':>7s}{'median ms':>11s}{'max ms':>9s}")
+    every, medians, builds, colds, replans = [], [], [], [], []
+    for yaml_path in sorted(MRPB.glob("*/map.yaml")):
+        name = yaml_path.parent.name
+        grid = load_map_yaml(yaml_path)
+        t0 = time.perf_counter()
+        core = PlannerCore(grid, cfg.planner, cfg.robot)
+        builds.append(time.perf_counter() - t0)
+        for k, ((sx, sy, _), (gx, gy, gyaw)) in enumerate(load_mrpb_tests(yaml_path.parent), 1):
+            first = core.plan((sx, sy), (gx, gy), 0.0, gyaw)
+            colds.append(first.plan_time)
+            times = [core.plan((sx, sy), (gx, gy), 0.0, gyaw).plan_time for _ in range(repeats)]
+            every += times
+            medians.append(statistics.median(times))
+            print(f"{name:34s}{k:5d}{first.status:>8s}{first.length:10.1f}{len(first.poses):7d}"
+                  f"{statistics.median(times) * 1e3:11.2f}{max(times) * 1e3:9.2f}")
+            if first.ok:
+                # PRM: a wall 2 m ahead; the plan rebuilds the cost grid once, then reuses it.
+                t = 10.0 * k
+                core.register_obstacles(wall_across(first.poses, 2.0), t)
+                replans.append(core.plan((sx, sy), (gx, gy), t, gyaw).plan_time)
+                core.clear_replan_layer()
+    print(f"all plans ({len(every)}):          {ms(every)}")
+    print(f"per-test medians ({len(medians)}):      {ms(medians)}")
+    print(f"first plan of each test:     {ms(colds)}")
+    print(f"plan with a new PRM wall:    {ms(replans)}   (includes rebuilding the cost grid)")
+    print(f"core build per map (EDT, costs, search object): {ms(builds)}")
+
+
+def bench_round_trip(queries: int) -> None:
+    from zenav.testing import Probe, Router, ServiceProcess
+
+    maze = MRPB / "maze" / "map.yaml"
+    (sx, sy, _), (gx, gy, _) = load_mrpb_tests(MRPB / "maze")[1]
+    print(f"\n== planner/replan round trip over a local router ({queries} queries per case, maze test 2)")
+    with Router() as router, tempfile.TemporaryDirectory() as logs, \
+            ServiceProcess("planner", router.endpoint, "--map", str(maze), log_dir=logs) as svc, \
+            Probe(router.endpoint) as probe:
+        probe.wait_alive("planner")
+        key = Keys("robot/r1").key(keys.PLANNER_REPLAN)
+
+        def ask(req: ReplanRequest) -> tuple[float, ReplanReply]:
+            t0 = time.perf_counter()
+            for r in probe.session.get(key, payload=req.encode(), timeout=5.0):
+                if r.ok is not None:
+                    reply = ReplanReply.decode(r.ok.payload.to_bytes())
+                    return time.perf_counter() - t0, reply
+            raise RuntimeError(f"no reply; planner log:\n{svc.log()}")
+
+        start, goal = Pose(x=sx, y=sy), Pose(x=gx, y=gy)
+        first = ask(ReplanRequest(stamp=0.0, start=start, goal=goal, obstacles=np.zeros((0, 2), np.float32)))[1]
+        wall = wall_across(np.array(first.path.poses), 2.0).astype(np.float32)
+        memory = load_config().planner.replan_memory
+        shifted = wall + np.float32(0.3)
+        # (obstacles for query i, stamp step): stamps a memory apart make each query's wall the only one.
+        cases = {
+            "no obstacles": (lambda i: np.zeros((0, 2), np.float32), 0.1),
+            "same wall again (layer unchanged)": (lambda i: wall, 0.1),
+            "a new wall each time (layer rebuilt)": (lambda i: wall if i % 2 else shifted, memory + 1.0),
+        }
+        stamp = 1.0
+        for label, (obstacles, stamp_step) in cases.items():
+            rtt, plan, beyond = [], [], []
+            for i in range(-5, queries):  # 5 warm-up queries
+                stamp += stamp_step
+                dt, reply = ask(ReplanRequest(stamp=stamp, start=start, goal=goal, obstacles=obstacles(i)))
+                if i < 0:
+                    continue
+                rtt.append(dt)
+                plan.append(reply.plan_time)
+                beyond.append(dt - reply.plan_time)
+            print(f"{label}:")
+            print(f"   round trip   {ms(rtt)}")
+            print(f"   plan_time    {ms(plan)}")
+            print(f"   beyond plan  {ms(beyond)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--queries", type=int, default=100)
+    parser.add_argument("--skip-zenoh", action="store_true", help="only the in-process plan times")
+    args = parser.parse_args()
+    bench_plans(args.repeats)
+    if not args.skip_zenoh:
+        bench_round_trip(args.queries)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,131 @@
+"""The planner service: the Zenoh shell around ``PlannerCore``.
+
+Inputs: ``goal`` (Goal) and ``pose`` (Pose2D, the robot in the map frame). On a goal it plans from the
+latest pose (or, with no pose yet, from the first one that arrives) and publishes ``plan``: a Path with
+reason GOAL, or NO_PATH / ERROR with the reason in ``message`` and no poses.
+
+``planner/replan`` (ReplanRequest -> ReplanReply) serves PRM: the request's obstacles go into the replan
+layer at the request's stamp, a path is planned from ``request.start`` to ``request.goal`` (or the current
+goal), returned, and published on ``plan`` with reason REPLAN. Requests are answered one at a time in
+arrival order (the runtime runs every handler on the main thread). The service only ever serves its own
+robot namespace, so another robot's requests never reach this map.
+
+Time: the core is handed message stamps (the goal's, the pose's, the request's), never the wall clock.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from schemas import Goal, Path, PathReason, Pose2D, ReplanReply, ReplanRequest, keys
+from services.runtime import Node, run_service, service_parser
+from zenav import scenario as scenarios
+from zenav.mapio import MapError, load_map_yaml
+from zenav.maps import OccupancyGrid
+
+from .core import NO_PATH, OK, PlannerCore, PlanResult
+
+NAME = "planner"
+
+
+class PlannerService:
+    def __init__(self, node: Node, grid: OccupancyGrid):
+        self.node = node
+        cfg = node.config
+        self.core = PlannerCore(grid, cfg.planner, cfg.robot)
+        self.goal: Goal | None = None
+        self.pose: Pose2D | None = None
+        self.waiting_for_pose = False
+        self._seq = 0
+        self.pub_plan = node.publisher(keys.PLAN, Path)
+        node.subscribe(keys.GOAL, Goal, self.on_goal)
+        node.subscribe(keys.POSE, Pose2D, self.on_pose)
+        node.queryable(keys.PLANNER_REPLAN, ReplanRequest, self.on_replan)
+        rows, cols = grid.shape
+        node.log.info("map %s: %d x %d cells at %.3f m, inflation %.2f m", grid.source or "-", cols, rows,
+                      grid.resolution, self.core.inflation)
+
+    # -- inputs -----------------------------------------------------------------------------------------
+    def on_pose(self, msg: Pose2D) -> None:
+        self.pose = msg
+        if self.waiting_for_pose and self.goal is not None:
+            self.waiting_for_pose = False
+            self._plan_for_goal(self.goal, msg)
+
+    def on_goal(self, goal: Goal) -> None:
+        self.goal = goal
+        if self.pose is None:
+            self.waiting_for_pose = True
+            self.node.log.info("goal %s: waiting for the first pose to plan from", goal.id or "-")
+            return
+        self._plan_for_goal(goal, self.pose)
+
+    def _plan_for_goal(self, goal: Goal, pose: Pose2D) -> None:
+        stamp = max(goal.stamp, pose.stamp)
+        p, g = pose.pose, goal.pose
+        result = self.core.plan((p.x, p.y), (g.x, g.y), stamp, g.yaw if goal.use_yaw else None)
+        self._publish(self._path(result, PathReason.GOAL, goal.id, stamp))
+
+    def on_replan(self, req: ReplanRequest) -> ReplanReply:
+        registered = self.core.register_obstacles(req.obstacles, req.stamp)
+        goal_pose = req.goal if req.goal is not None else (self.goal.pose if self.goal else None)
+        goal_id = req.goal_id or (self.goal.id if self.goal and req.goal is None else "")
+        if goal_pose is None:
+            result = PlanResult("error", message="replan without a goal: the request has none and no goal "
+                                                 "has been received")
+        else:
+            use_yaw = req.goal is None and self.goal is not None and self.goal.use_yaw
+            result = self.core.plan((req.start.x, req.start.y), (goal_pose.x, goal_pose.y), req.stamp,
+                                    goal_pose.yaw if use_yaw else None)
+        path = self._path(result, PathReason.REPLAN, goal_id, req.stamp)
+        self._publish(path)
+        self.node.log.info("replan: %d cells registered (%d in the layer), %s in %.1f ms%s", registered,
+                           self.core.replan_cells(req.stamp), result.status, result.plan_time * 1e3,
+                           f": {result.message}" if result.message else "")
+        return ReplanReply(stamp=req.stamp, path=path, registered=registered, plan_time=result.plan_time)
+
+    # -- output -----------------------------------------------------------------------------------------
+    def _path(self, result: PlanResult, ok_reason: PathReason, goal_id: str, stamp: float) -> Path:
+        self._seq += 1
+        if result.status == OK:
+            return Path(stamp=stamp, seq=self._seq, poses=result.poses, goal_id=goal_id, reason=ok_reason,
+                        message=result.message)
+        reason = PathReason.NO_PATH if result.status == NO_PATH else PathReason.ERROR
+        return Path(stamp=stamp, seq=self._seq, poses=[], goal_id=goal_id, reason=reason, message=result.message)
+
+    def _publish(self, path: Path) -> None:
+        self.pub_plan.put(path)
+        if path.ok:
+            self.node.log.info("plan for goal %s (%s): %d poses", path.goal_id or "-", path.reason.value,
+                               len(path.poses))
+        else:
+            self.node.log.warning("plan for goal %s: %s: %s", path.goal_id or "-", path.reason.value,
+                                  path.message)
+
+
+def load_grid(args: argparse.Namespace, resolution: float) -> OccupancyGrid:
+    """The planner's map from ``--map`` (map_server YAML) or ``--scenario`` (rasterized primitives)."""
+    if args.map:
+        return load_map_yaml(args.map)
+    return scenarios.load(args.scenario).planner_grid(resolution)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = service_parser(NAME, "Global planner: plans on goal, serves planner/replan for PRM.")
+    g = parser.add_argument_group("planner").add_mutually_exclusive_group(required=True)
+    g.add_argument("--scenario", metavar="NAME_OR_PATH",
+                   help="plan on this scenario's world, rasterized at planner.resolution")
+    g.add_argument("--map", metavar="FILE.yaml", help="plan on a ROS map_server map (YAML + PGM/PNG)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    def setup(node: Node, args: argparse.Namespace) -> PlannerService:
+        try:
+            grid = load_grid(args, node.config.planner.resolution)
+        except (MapError, scenarios.ScenarioError, ValueError) as exc:
+            node.log.error("%s", exc)
+            raise SystemExit(2) from None
+        return PlannerService(node, grid)
+
+    return run_service(NAME, build_parser(), setup, argv)
