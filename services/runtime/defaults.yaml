@@ -16,7 +16,7 @@ motor_bridge:
   backend: sim                # sim = publish base/cmd for sensor_sim; p2os = a Pioneer over serial/TCP
 
 local_map:
-  resolution: 0.05            # m; points are snapped to this grid (the paper's "few cm")
+  resolution: 0.05            # m; one point is kept per cell of this grid (the paper's "few cm")
   size: 8.0                   # m; side of the square window around the robot
   memory: 4.0                 # s; points not re-seen by the laser fade after this long
   clear_margin: 0.10          # m; a point is seen through when a beam passes it by this much farther

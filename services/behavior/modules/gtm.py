@@ -1,0 +1,116 @@
+"""GTM, the Goal Tracking Module: follow the global path while nothing blocks it.
+
+The global path is the planner's ``plan`` (or, without one, the straight line to the goal). GTM aims at
+the point ``lookahead`` metres along the path beyond the robot's projection on it. The path is *blocked*
+when a local-map point lies closer than the minimum clearance (robot radius + ``min_margin``) to what
+the robot is about to drive: the chord from the robot to the lookahead point, then the path on to
+``front_trigger`` metres ahead. That is our reading of the paper's "no obstacle is on the robot's path"
+and of the 2 m trigger of FSTM (event E1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.runtime.config import BehaviorConfig, RobotConfig
+
+from .common import EPS, clearances, polyline_distance, to_base
+
+#: how far along the path (m) the progress search looks beyond the last projection, and before it
+SEARCH_AHEAD, SEARCH_BACK = 4.0, 0.5
+
+
+class PlanTracker:
+    """A global path (map frame) and the robot's progress along it (monotone, so a path that doubles
+    back on itself is followed in order)."""
+
+    def __init__(self, poses: np.ndarray):
+        xy = np.asarray(poses, dtype=np.float64)[:, :2]
+        if len(xy) == 0:
+            raise ValueError("plan tracker: empty path")
+        keep = np.ones(len(xy), bool)
+        keep[1:] = np.hypot(*np.diff(xy, axis=0).T) > EPS          # drop repeated poses
+        self.xy = xy[keep]
+        seg = np.hypot(*np.diff(self.xy, axis=0).T) if len(self.xy) > 1 else np.zeros(0)
+        self.s = np.concatenate(([0.0], np.cumsum(seg)))            # arc length at each vertex
+        self.length = float(self.s[-1])
+        self.progress: float | None = None                          # arc length of the last projection
+
+    def project(self, xy: tuple[float, float]) -> tuple[float, float]:
+        """(arc length, distance) of the robot's projection on the path, searched near the last one;
+        updates the progress."""
+        if len(self.xy) == 1:
+            return 0.0, float(math.hypot(xy[0] - self.xy[0, 0], xy[1] - self.xy[0, 1]))
+        if self.progress is None:                                   # first time: the whole path
+            lo, hi = 0, len(self.xy) - 1
+        else:
+            lo = max(0, int(np.searchsorted(self.s, self.progress - SEARCH_BACK)) - 1)
+            hi = min(len(self.xy) - 1, int(np.searchsorted(self.s, self.progress + SEARCH_AHEAD)) + 1)
+        a, b = self.xy[lo:hi], self.xy[lo + 1:hi + 1]
+        ab = b - a
+        l2 = np.maximum((ab * ab).sum(axis=1), EPS * EPS)
+        t = np.clip(((xy[0] - a[:, 0]) * ab[:, 0] + (xy[1] - a[:, 1]) * ab[:, 1]) / l2, 0.0, 1.0)
+        d = np.hypot(a[:, 0] + t * ab[:, 0] - xy[0], a[:, 1] + t * ab[:, 1] - xy[1])
+        k = int(d.argmin())
+        s = float(self.s[lo + k] + t[k] * math.sqrt(l2[k]))
+        self.progress = s if self.progress is None else max(self.progress, s)
+        return s, float(d[k])
+
+    def point_at(self, s: float) -> np.ndarray:
+        s = min(max(s, 0.0), self.length)
+        k = min(int(np.searchsorted(self.s, s, side="right")) - 1, len(self.xy) - 2)
+        if k < 0:
+            return self.xy[0].copy()
+        seg = self.s[k + 1] - self.s[k]
+        t = 0.0 if seg <= EPS else (s - self.s[k]) / seg
+        return self.xy[k] + t * (self.xy[k + 1] - self.xy[k])
+
+    def between(self, s0: float, s1: float) -> np.ndarray:
+        """The path from arc length s0 to s1 (interpolated ends) as M x 2, map frame."""
+        s0, s1 = min(max(s0, 0.0), self.length), min(max(s1, 0.0), self.length)
+        inner = self.xy[(self.s > s0) & (self.s < s1)]
+        return np.vstack((self.point_at(s0), inner, self.point_at(s1)))
+
+
+@dataclass
+class GtmResult:
+    target: np.ndarray          # lookahead point, base frame
+    goal_direction: float       # bearing (base) of the path point front_trigger ahead: FSTM's theta_g
+    check_path: np.ndarray      # what the robot is about to drive, base frame (M x 2), starts at (0, 0)
+    blocked: bool               # a point is closer than the minimum clearance to check_path
+    blocked_at: float           # distance from the robot to the nearest blocking point (inf if none)
+    distance_left: float        # m along the path from the robot's projection to its end (+ offset)
+
+
+def path_violations(points: np.ndarray, path: np.ndarray, clearance: float) -> np.ndarray:
+    """Mask of points closer than ``clearance`` to ``path``. A point already closer than that to the
+    robot (path[0]) only counts if the path brings the robot nearer to it: a path leading away from an
+    obstacle beside the robot is not blocked by it."""
+    d, _ = polyline_distance(points, path)
+    to_robot = np.hypot(points[:, 0] - path[0, 0], points[:, 1] - path[0, 1])
+    return d < np.minimum(clearance, to_robot - 1e-3)
+
+
+def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
+                  cfg: BehaviorConfig, robot: RobotConfig) -> GtmResult:
+    s, offset = tracker.project((pose[0], pose[1]))
+    far = min(s + cfg.front_trigger, tracker.length)
+    ahead = min(s + cfg.lookahead, tracker.length)
+    target = to_base(tracker.point_at(ahead)[None, :], pose)[0]
+    far_pt = to_base(tracker.point_at(far)[None, :], pose)[0]
+    rest = to_base(tracker.between(ahead, far), pose) if far > ahead + EPS else np.empty((0, 2))
+    check = np.vstack(([0.0, 0.0], target, rest))
+    _, minimum = clearances(cfg, robot)
+    blocked_at = math.inf
+    if len(points):
+        near = points[np.hypot(points[:, 0], points[:, 1]) <= cfg.front_trigger + minimum]
+        if len(near):
+            bad = path_violations(near, check, minimum)
+            if bad.any():
+                blocked_at = float(np.hypot(near[bad, 0], near[bad, 1]).min())
+    return GtmResult(target=target, goal_direction=math.atan2(far_pt[1], far_pt[0]), check_path=check,
+                     blocked=blocked_at < math.inf, blocked_at=blocked_at,
+                     distance_left=tracker.length - s + offset)

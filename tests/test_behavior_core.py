@@ -1,0 +1,352 @@
+"""The five-behavior selector and its modules on synthetic local maps (the paper's situations)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from schemas import Module, NavState
+from services.behavior import BehaviorCore
+from services.behavior.modules.cfm import contour_following
+from services.behavior.modules.common import clearances, polyline_distance
+from services.behavior.modules.fstm import SLACK, free_space_tracking
+from services.local_map import LocalMapCore
+from services.runtime import load_config
+from zenav import scenario
+from zenav.geometry import box_corners, distance_to_boxes, distance_to_circles
+
+CFG = load_config()
+B, ROBOT = CFG.behavior, CFG.robot
+PREFERRED, MINIMUM = clearances(B, ROBOT)
+CELL = CFG.local_map.resolution
+
+
+def wall(x0, y0, x1, y1, step=CELL):
+    n = max(2, int(math.hypot(x1 - x0, y1 - y0) / step) + 1)
+    return np.column_stack((np.linspace(x0, x1, n), np.linspace(y0, y1, n)))
+
+
+def box(x0, y0, x1, y1):
+    """Outline of an axis-aligned box, as a local map would hold it."""
+    return np.vstack((wall(x0, y0, x1, y0), wall(x1, y0, x1, y1), wall(x1, y1, x0, y1), wall(x0, y1, x0, y0)))
+
+
+def dead_end(slot: float | None = None, depth=1.5, half_width=1.5):
+    """A wall across the front at x=depth with side walls down to beside the robot; optionally a slot
+    of width ``slot`` centred on the x axis."""
+    parts = [wall(-0.5, half_width, depth, half_width), wall(-0.5, -half_width, depth, -half_width)]
+    if slot is None:
+        parts.append(wall(depth, -half_width, depth, half_width))
+    else:
+        parts += [wall(depth, slot / 2, depth, half_width), wall(depth, -half_width, depth, -slot / 2)]
+    return np.vstack(parts)
+
+
+def clearance_of(path, points):
+    d, _ = polyline_distance(points, path)
+    return d.min()
+
+
+def steps(core, pose, points, n, t0=0.0, dt=0.1):
+    return [core.step(t0 + dt * k, pose, points) for k in range(n)]
+
+
+# --- FSTM ---------------------------------------------------------------------------------------------
+def fig4_scene():
+    """Fig. 4: C1 left, C2 in front, C3 right; gaps G1 (C1-C2), G2 (C2-C3) of 0.6 m, and open space
+    beyond C3. The goal is ahead-left, so G1 is the way; the straight line to G1 grazes C2's corner."""
+    c1 = box(1.2, 0.9, 1.6, 1.6)
+    c2 = box(1.0, -0.5, 1.4, 0.3)
+    c3 = box(1.1, -1.7, 1.5, -1.1)
+    return np.vstack((c1, c2, c3))
+
+
+def test_fig4_selects_g1_and_bends_the_path_around_c2():
+    pts = fig4_scene()
+    theta_goal = math.atan2(0.8, 5.0)
+    res = free_space_tracking(pts, theta_goal, None, B, ROBOT)
+    assert res.feasible
+    gx, gy, gtheta = res.gaps[res.chosen]
+    assert 0.3 < gy < 0.9 and 1.0 < gx < 1.6                     # G1: between C1 (y>=.9) and C2 (y<=.3)
+    assert res.theta == pytest.approx(math.atan2(gy, gx))
+    # the gaps between the clusters are all there: G1, G2 (between C2 and C3) and the open side
+    assert any(-1.1 < g[1] < -0.5 for g in res.gaps)
+    assert len(res.gaps) >= 3 and res.clusters >= 3
+    # dotted line of Fig. 4e would hit C2; the adjusted path (Fig. 4f) clears every point
+    straight = np.array([[0.0, 0.0], [gx, gy]])
+    assert clearance_of(straight, pts) < MINIMUM
+    assert res.bends >= 1
+    assert clearance_of(res.path, pts) >= MINIMUM - SLACK
+    assert np.allclose(res.path[0], 0.0) and np.allclose(res.path[-1], (gx, gy))
+
+
+def test_cost_weights_decide_the_gap():
+    """Eq. 2: with the goal to the right, the right gap wins; a strong k3 keeps last cycle's choice."""
+    pts = fig4_scene()
+    right = free_space_tracking(pts, math.radians(-30), None, B, ROBOT)
+    assert right.gaps[right.chosen][1] < -0.3
+    sticky = B.model_copy(update={"k1": 0.1, "k3": 5.0})
+    kept = free_space_tracking(pts, math.radians(-30), math.radians(25), sticky, ROBOT)
+    assert kept.gaps[kept.chosen][1] > 0.3
+
+
+@pytest.mark.parametrize("slot, accepted", [(0.6, True), (0.45, False)])
+def test_gap_of_0_6_m_accepted_and_0_45_m_rejected_for_the_0_5_m_robot(slot, accepted):
+    pts = dead_end(slot)
+    res = free_space_tracking(pts, 0.0, None, B, ROBOT)
+    through = [i for i, g in enumerate(res.gaps) if abs(g[1]) < 0.1 and abs(g[0] - 1.5) < 0.2]
+    if accepted:
+        assert through and res.chosen in through
+        assert clearance_of(res.path, pts) >= MINIMUM - SLACK
+    else:
+        assert not through and not res.feasible
+
+
+def test_adjusted_paths_clear_every_point_in_random_clutter():
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(40):
+        parts = []
+        for _ in range(rng.integers(3, 9)):
+            cx, cy = rng.uniform(0.7, 3.0), rng.uniform(-2.5, 2.5)
+            sx, sy = rng.uniform(0.1, 0.6, 2)
+            parts.append(box(cx - sx, cy - sy, cx + sx, cy + sy))
+        pts = np.vstack(parts)
+        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > 0.45]          # the robot is not inside an obstacle
+        res = free_space_tracking(pts, rng.uniform(-1.0, 1.0), None, B, ROBOT)
+        if res.feasible:
+            checked += 1
+            assert clearance_of(res.path, pts) >= MINIMUM - SLACK
+            assert abs(res.theta) <= math.pi / 2 + 1e-9            # a gap in front
+    assert checked >= 20
+
+
+# --- CFM ----------------------------------------------------------------------------------------------
+def test_cfm_targets_the_corridor_centre():
+    pts = np.vstack((wall(-2.0, 0.42, 3.0, 0.42), wall(-2.0, -0.28, 3.0, -0.28)))    # 0.7 m corridor
+    res = contour_following(pts, (1.0, 0.0), B, ROBOT)
+    assert res is not None
+    centre_y = (0.42 - 0.28) / 2
+    assert res.centre[1] == pytest.approx(centre_y, abs=0.01)
+    assert res.target[1] == pytest.approx(centre_y, abs=0.01) and res.target[0] > 0.3
+    assert res.width == pytest.approx(0.7, abs=0.01)
+
+
+def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():
+    assert contour_following(wall(-2.0, 0.4, 3.0, 0.4), (1.0, 0.0), B, ROBOT) is None
+    hall = np.vstack((wall(-2.0, 0.4, 3.0, 0.4), wall(-2.0, -1.2, 3.0, -1.2)))
+    assert contour_following(hall, (1.0, 0.0), B, ROBOT) is None
+
+
+def test_selector_enters_cfm_from_fstm_in_a_narrow_passage():
+    """A plan that hugs the left wall of a 0.7 m corridor is blocked; FSTM takes over, then CFM (E2)
+    centres the robot."""
+    core = BehaviorCore(CFG)
+    core.set_goal((6.0, 0.3, 0.0), 0.3, "g")
+    core.set_plan(np.column_stack((np.linspace(0, 6, 61), np.full(61, 0.3), np.zeros(61))), "g")
+    pts = np.vstack((wall(-2.0, 0.42, 4.0, 0.42), wall(-2.0, -0.28, 4.0, -0.28)))
+    ds = steps(core, (0.0, 0.0, 0.0), pts, 10)
+    modules = [d.module for d in ds]
+    assert Module.FSTM in modules and modules[-1] == Module.CFM
+    first_cfm = modules.index(Module.CFM)
+    assert ds[first_cfm].event == "E2" and ds[first_cfm].previous == Module.FSTM
+    assert ds[-1].subgoal[1] == pytest.approx(0.07, abs=0.02)
+
+
+# --- the selector: GTM, FSTM, PRM, WM -----------------------------------------------------------------
+def test_no_goal_is_idle_and_goal_reached_is_succeeded_until_a_new_goal():
+    core = BehaviorCore(CFG)
+    d = core.step(0.0, (0.0, 0.0, 0.0), np.empty((0, 2)))
+    assert (d.module, d.nav_state, d.linear, d.angular) == (Module.IDLE, NavState.IDLE, 0.0, 0.0)
+    core.set_goal((0.2, 0.1, 0.0), 0.3, "near")
+    d = core.step(0.1, (0.0, 0.0, 0.0), np.empty((0, 2)))
+    assert d.nav_state == NavState.SUCCEEDED and (d.linear, d.angular) == (0.0, 0.0)
+    d = core.step(0.2, (-3.0, 0.0, 0.0), np.empty((0, 2)))        # pushed away: still succeeded
+    assert d.nav_state == NavState.SUCCEEDED
+    core.set_goal((3.0, 0.0, 0.0), 0.3, "far")
+    d = core.step(0.3, (0.0, 0.0, 0.0), np.empty((0, 2)))
+    assert d.module == Module.GTM and d.nav_state == NavState.ACTIVE and d.linear > 0
+    assert d.distance_left == pytest.approx(3.0)
+
+
+def test_gtm_tracks_the_plan_and_ignores_stale_plans():
+    core = BehaviorCore(CFG)
+    core.set_goal((4.0, 2.0, 0.0), 0.3, "g2")
+    plan = np.array([[0.0, 0.0, 0.0], [0.0, 2.0, 0.0], [4.0, 2.0, 0.0]])
+    assert not core.set_plan(plan[::-1], "old-goal")
+    assert core.set_plan(plan, "g2")
+    d = core.step(0.0, (0.0, 0.0, 0.0), np.empty((0, 2)))
+    assert d.module == Module.GTM
+    assert d.subgoal == pytest.approx((0.0, B.lookahead))          # along the plan: up first
+    assert d.angular > 0 and d.distance_left == pytest.approx(6.0)
+
+
+def test_commands_stay_within_the_robot_limits():
+    core = BehaviorCore(CFG)
+    core.set_goal((-5.0, 0.1, 0.0), 0.3, "behind")
+    rng = np.random.default_rng(1)
+    for k in range(50):
+        pts = rng.uniform(-3, 3, (rng.integers(0, 200), 2))
+        d = core.step(0.1 * k, (0.0, 0.0, rng.uniform(-3, 3)), pts)
+        assert ROBOT.min_linear <= d.linear <= ROBOT.max_linear
+        assert abs(d.angular) <= ROBOT.max_angular
+
+
+def test_front_obstacle_closer_than_2_m_starts_fstm_with_hysteresis():
+    core = BehaviorCore(CFG)
+    core.set_goal((6.0, 0.0, 0.0), 0.3, "g")
+    far = box(2.6, -0.3, 3.0, 0.3)                                  # on the path, beyond 2 m
+    assert all(d.module == Module.GTM for d in steps(core, (0.0, 0.0, 0.0), far, 5))
+    near = box(1.5, -0.3, 1.9, 0.3)
+    ds = steps(core, (0.0, 0.0, 0.0), near, B.hysteresis_cycles, t0=1.0)
+    assert [d.module for d in ds] == [Module.GTM] * (B.hysteresis_cycles - 1) + [Module.FSTM]
+    assert ds[-1].event == "E1" and ds[-1].previous == Module.GTM and "E1" not in [d.event for d in ds[:-1]]
+    assert len(ds[-1].gaps) >= 2 and ds[-1].subgoal is not None and abs(ds[-1].subgoal[1]) > 0.3
+    # the obstacle flickers in and out each cycle: no chattering
+    flicker = [core.step(2.0 + 0.1 * k, (0.0, 0.0, 0.0), near if k % 2 else np.empty((0, 2))) for k in range(10)]
+    assert all(d.module == Module.FSTM for d in flicker)
+    # gone for good: back to GTM (E5) after the hysteresis
+    ds = steps(core, (0.0, 0.0, 0.0), np.empty((0, 2)), B.hysteresis_cycles, t0=3.0)
+    assert ds[-1].module == Module.GTM and ds[-1].event == "E5"
+
+
+class FakePlanner:
+    """Stands in for planner/replan: records the requests, answers with a fixed path or None."""
+
+    def __init__(self, answer):
+        self.answer = answer
+        self.requests = []
+
+    def __call__(self, pose, obstacles):
+        self.requests.append((pose, np.array(obstacles)))
+        return self.answer
+
+
+def run_into_dead_end(core, pose=(2.0, 1.0, math.pi / 2), n=None):
+    """The dead end in front of a robot at ``pose`` (map frame); the local map is in the base frame."""
+    n = n or B.hysteresis_cycles + 3
+    return steps(core, pose, dead_end(), n)
+
+
+def test_wall_across_the_front_yields_prm_with_the_front_obstacles_in_the_map_frame():
+    detour = np.array([[2.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 5.0, 0.0], [2.0, 5.0, 0.0]])
+    planner = FakePlanner(detour)
+    core = BehaviorCore(CFG, replanner=planner)
+    core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+    ds = run_into_dead_end(core)
+    prm = [d for d in ds if d.module == Module.PRM]
+    assert prm and prm[0].event == "E3"
+    assert "no feasible gap" in prm[0].reason
+    assert len(planner.requests) == 1
+    pose, obstacles = planner.requests[0]
+    assert pose == pytest.approx((2.0, 1.0, math.pi / 2))
+    # the wall across the front is at base x=1.5 -> map y = 1.0 + 1.5 = 2.5, spanning map x 0.5..3.5
+    front_wall = obstacles[np.abs(obstacles[:, 1] - 2.5) < 0.01]
+    assert len(front_wall) > 20 and front_wall[:, 0].min() < 1.0 and front_wall[:, 0].max() > 3.0
+    assert np.all(to_base_x(obstacles, pose) > 0)                   # only what is in front
+    # PRM follows the detour: first leg goes to map (0, 1), i.e. base +y... the robot faces +y, so left
+    # of it is map -x: the subgoal is on the robot's left
+    assert prm[-1].subgoal[1] > 0.3 and prm[-1].nav_state == NavState.ACTIVE
+
+
+def to_base_x(xy, pose):
+    return math.cos(pose[2]) * (xy[:, 0] - pose[0]) + math.sin(pose[2]) * (xy[:, 1] - pose[1])
+
+
+def test_prm_with_a_planner_that_finds_nothing_yields_wm_and_wm_resumes_when_the_way_opens():
+    planner = FakePlanner(None)
+    core = BehaviorCore(CFG, replanner=planner)
+    core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+    pose = (2.0, 1.0, math.pi / 2)
+    ds = run_into_dead_end(core, pose)
+    modules = [d.module for d in ds]
+    assert Module.PRM in modules and modules[-1] == Module.WM
+    i = modules.index(Module.PRM)
+    assert ds[i + 1].module == Module.WM and ds[i + 1].event == "E4" and ds[i + 1].previous == Module.PRM
+    assert all((d.linear, d.angular) == (0.0, 0.0) for d in ds[i:])
+    assert ds[-1].nav_state == NavState.WAITING
+    # WM keeps asking the planner, once per wait_retry (by stamps), not every cycle
+    t = ds[-1]
+    asked = len(planner.requests)
+    waiting = steps(core, pose, dead_end(), 25, t0=10.0, dt=0.1)     # 2.5 s
+    assert all(d.module == Module.WM for d in waiting)
+    assert len(planner.requests) - asked == pytest.approx(2.5 / B.wait_retry, abs=1)
+    # the obstacle moves away: the path is clear, GTM resumes (E5) after the hysteresis
+    ds = steps(core, pose, dead_end()[:40], B.hysteresis_cycles, t0=20.0)   # only a side wall left
+    assert [d.module for d in ds][-1] == Module.GTM and ds[-1].event == "E5" and ds[-1].previous == Module.WM
+    assert ds[-1].linear > 0 and t.module == Module.WM
+
+
+def test_wm_takes_a_detour_as_soon_as_the_planner_finds_one():
+    planner = FakePlanner(None)
+    core = BehaviorCore(CFG, replanner=planner)
+    core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+    pose = (2.0, 1.0, math.pi / 2)
+    assert run_into_dead_end(core, pose)[-1].module == Module.WM
+    planner.answer = np.array([[2.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0.0, 5.0, 0.0], [2.0, 5.0, 0.0]])
+    ds = steps(core, pose, dead_end(), int(B.wait_retry / 0.1) + 2, t0=30.0)
+    entered = [d for d in ds if d.event == "E3"]
+    assert entered and entered[0].module == Module.PRM and entered[0].previous == Module.WM
+
+
+def test_without_a_replanner_a_dead_end_waits():
+    core = BehaviorCore(CFG)
+    core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+    ds = run_into_dead_end(core)
+    assert ds[-1].module == Module.WM and "no planner" in " ".join(d.reason for d in ds)
+
+
+# --- closed loop through both cores --------------------------------------------------------------------
+def raycast(pose, angles, segments, circles, range_max):
+    """Ranges from ``pose`` against line segments (K x 4) and circles (M x 3); inf = no return."""
+    x, y, yaw = pose
+    dx, dy = np.cos(angles + yaw), np.sin(angles + yaw)
+    sx, sy = segments[:, 0], segments[:, 1]
+    ex, ey = segments[:, 2] - sx, segments[:, 3] - sy
+    den = dx[:, None] * ey[None] - dy[:, None] * ex[None]
+    qx, qy = sx[None] - x, sy[None] - y
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qx * ey[None] - qy * ex[None]) / den
+        u = (qx * dy[:, None] - qy * dx[:, None]) / den
+    hit = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
+    r = np.where(hit, t, np.inf).min(axis=1)
+    for cx, cy, cr in circles:
+        b = (x - cx) * dx + (y - cy) * dy
+        disc = b * b - ((x - cx) ** 2 + (y - cy) ** 2 - cr * cr)
+        with np.errstate(invalid="ignore"):
+            t = -b - np.sqrt(disc)
+        r = np.minimum(r, np.where((disc >= 0) & (t > 0), t, np.inf))
+    r[r >= range_max] = np.inf
+    return r
+
+
+@pytest.mark.parametrize("beams", [181, 682])
+def test_default_scenario_reaches_the_goal_through_both_cores_without_touching_anything(beams):
+    """Laser -> local map -> selector -> unicycle, with no global planner at all (straight line to the
+    goal): FSTM alone must take the robot around the crate, the pillar and the cabinet."""
+    sc = scenario.load("default")
+    boxes, circles = sc.boxes(), sc.circles()
+    segments = np.array([np.concatenate((c[i], c[(i + 1) % 4])) for c in (box_corners(*b) for b in boxes)
+                         for i in range(4)])
+    angles = (np.linspace(-math.pi / 2, math.pi / 2, 181) if beams == 181
+              else (np.arange(44, 726) - 384) * 2 * math.pi / 1024)
+    local_map = LocalMapCore(CFG.local_map, ROBOT)
+    core = BehaviorCore(CFG)
+    core.set_goal(sc.goal.pose, sc.goal.tolerance, "default")
+    pose = np.array(sc.robot.start, dtype=float)
+    dt, closest, seen = 0.1, math.inf, set()
+    for k in range(int(sc.time_limit / dt)):
+        ranges = raycast(pose, angles, segments, circles, 5.6)
+        local_map.process(k * dt, tuple(pose), ranges, angles, 0.02, 5.6)
+        d = core.step(k * dt, tuple(pose), local_map.points())
+        seen.add(d.module)
+        if d.nav_state == NavState.SUCCEEDED:
+            break
+        for _ in range(5):                                          # integrate the unicycle finely
+            pose += (d.linear * math.cos(pose[2]) * dt / 5, d.linear * math.sin(pose[2]) * dt / 5,
+                     d.angular * dt / 5)
+        gap = min(distance_to_boxes(pose[None, :2], boxes)[0], distance_to_circles(pose[None, :2], circles)[0])
+        closest = min(closest, gap - ROBOT.radius)
+    assert d.nav_state == NavState.SUCCEEDED, f"stopped at {pose} in {d.module}: {d.reason}"
+    assert closest > 0.0
+    assert Module.FSTM in seen and k * dt < 40.0
