@@ -245,6 +245,7 @@ class BehaviorState(Message):
     reason: str = ""
     subgoal: Pose | None = None        # the module's (sub)goal, base frame
     gaps: Annotated[np.ndarray, Array("<f4", (None, 3))] | None = None  # candidate gaps (x, y, theta)
+    path: Points2 | None = None        # the module's local path (FSTM's adjusted path), base frame
     front_distance: NonNegative = 0.0
     linear: Finite = 0.0               # m/s  (named so: ``v`` is the schema version)
     angular: Finite = 0.0              # rad/s

@@ -117,7 +117,8 @@ class BehaviorService:
         self.pub_state.put(BehaviorState(
             stamp=grid.stamp, seq=grid.seq, module=d.module, previous=d.previous, event=d.event,
             reason=d.reason, subgoal=Pose(x=d.subgoal[0], y=d.subgoal[1]) if d.subgoal is not None else None,
-            gaps=gaps, front_distance=min(max(0.0, d.front_distance), 1e3), linear=d.linear, angular=d.angular,
+            gaps=gaps, path=np.asarray(d.path, np.float32).reshape(-1, 2) if d.path is not None else None,
+            front_distance=min(max(0.0, d.front_distance), 1e3), linear=d.linear, angular=d.angular,
             scan_seq=grid.scan_seq))
         if d.event:
             self.node.log.info("%s: %s -> %s: %s", d.event, d.previous.value, d.module.value, d.reason)
