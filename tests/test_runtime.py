@@ -98,3 +98,21 @@ def test_sigterm_stops_a_service_within_two_seconds(router, tmp_path):
         assert code == 0, svc.log()
         assert took < 2.0
         wait_until(lambda: "motor_bridge" not in probe.alive(), 5, "liveliness token to go")
+
+
+def test_stamp_matcher_holds_a_message_until_the_other_stream_reaches_its_stamp():
+    from services.runtime import StampMatcher, interpolate_pose
+
+    m = StampMatcher(max_wait=0.25, max_pending=3, interpolate=interpolate_pose)
+    assert m.add_secondary(0.0, (0.0, 0.0, 0.0)) == []
+    assert m.add_primary(0.1, "scan1") == []                     # odometry at 0.1 not in yet
+    assert m.add_secondary(0.2, (0.2, 0.0, 0.0)) == [("scan1", pytest.approx((0.1, 0.0, 0.0)))]
+    # A stream that stops: after max_wait of primary time the latest value is used.
+    assert m.add_primary(0.3, "scan2") == []
+    assert m.add_primary(0.5, "scan3") == []
+    assert m.add_primary(0.6, "scan4") == [("scan2", (0.2, 0.0, 0.0))]
+    assert m.add_primary(0.7, "a") == [] and m.add_primary(0.72, "b") == [] and m.dropped == 1  # max_pending
+    # No secondary value and no fallback: messages that waited too long are dropped, not guessed.
+    n = StampMatcher(max_wait=0.1, max_pending=5)
+    n.add_primary(0.0, "x")
+    assert n.add_primary(0.2, "y") == [] and n.dropped == 1

@@ -9,13 +9,11 @@ at its stamp is in, or ``POSE_WAIT`` seconds of grid time. PRM's detours are ask
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 
 from schemas import (BehaviorState, Goal, LocalGrid, NavState, NavStatus, Path, PathReason, Pose, Pose2D,
                      ReplanReply, ReplanRequest, VelocityCommand, keys)
-from services.runtime import Node, QueryError, StampBuffer, run_service, service_parser
+from services.runtime import Node, QueryError, StampMatcher, interpolate_pose, run_service, service_parser
 
 from .core import BehaviorCore, Decision
 
@@ -31,8 +29,9 @@ class BehaviorService:
         self.controller = controller or node.config.behavior.controller
         self._now = 0.0          # stamp of the grid being decided (a replan request carries it)
         self.core = BehaviorCore(node.config, self.replan)
-        self.poses: StampBuffer[PoseT] = StampBuffer(horizon=5.0)
-        self.pending: deque[LocalGrid] = deque()
+        # A grid is decided with the pose at its stamp; without any pose it cannot be (no fallback).
+        self.sync: StampMatcher[LocalGrid, PoseT] = StampMatcher(POSE_WAIT, MAX_PENDING_GRIDS,
+                                                                 interpolate=interpolate_pose)
         self.goal: Goal | None = None
         self.have_plan = False
         self.failed_message = ""
@@ -86,26 +85,12 @@ class BehaviorService:
             self.publish_status(NavState.FAILED, 0.0, self.failed_message, plan.stamp)
 
     def on_pose(self, msg: Pose2D) -> None:
-        self.poses.add(msg.stamp, msg.pose.as_tuple())
-        self.drain()
+        for grid, pose in self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()):
+            self.decide(grid, pose)
 
     def on_grid(self, grid: LocalGrid) -> None:
-        self.pending.append(grid)
-        while len(self.pending) > MAX_PENDING_GRIDS:
-            self.pending.popleft()
-        self.drain()
-
-    def drain(self) -> None:
-        while self.pending:
-            grid = self.pending[0]
-            if self.poses.covers(grid.stamp):
-                pose = self.poses.at(grid.stamp)
-            elif self.pending[-1].stamp - grid.stamp >= POSE_WAIT and self.poses.latest:
-                pose = self.poses.latest[1]
-            else:
-                return
-            self.pending.popleft()
-            self.decide(grid, pose)
+        for ready, pose in self.sync.add_primary(grid.stamp, grid):
+            self.decide(ready, pose)
 
     # -- one cycle ----------------------------------------------------------------------------------------
     def decide(self, grid: LocalGrid, pose: PoseT) -> None:

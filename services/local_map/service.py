@@ -9,24 +9,12 @@ message answers each scan, carrying its ``scan_seq``.
 
 from __future__ import annotations
 
-from collections import deque
-
-import numpy as np
-
 from schemas import LaserScan, LocalGrid, Odometry, Pose, keys
-from services.runtime import Node, StampBuffer, run_service, service_parser
+from services.runtime import Node, StampMatcher, interpolate_pose, run_service, service_parser
 
 from .core import LocalMapCore
 
 MAX_PENDING_SCANS = 20
-
-
-PoseT = tuple[float, float, float]
-
-
-def interpolate_pose(a: PoseT, b: PoseT, f: float) -> PoseT:
-    dyaw = float(np.arctan2(np.sin(b[2] - a[2]), np.cos(b[2] - a[2])))
-    return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * dyaw)
 
 
 class LocalMapService:
@@ -34,37 +22,20 @@ class LocalMapService:
         self.node = node
         cfg = node.config
         self.core = LocalMapCore(cfg.local_map, cfg.robot)
-        self.odom: StampBuffer[PoseT] = StampBuffer(horizon=5.0)
-        self.pending: deque[LaserScan] = deque()
+        # No odometry at all (a laser alone): the map is made at the odom origin.
+        self.sync: StampMatcher[LaserScan, tuple] = StampMatcher(
+            cfg.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_pose, fallback=(0.0, 0.0, 0.0))
         self.pub = node.publisher(keys.LOCAL_MAP, LocalGrid)
         node.subscribe(keys.SCAN, LaserScan, self.on_scan)
         node.subscribe(keys.ODOM, Odometry, self.on_odom)
 
     def on_odom(self, msg: Odometry) -> None:
-        self.odom.add(msg.stamp, msg.pose.as_tuple())
-        self.drain()
+        for scan, pose in self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()):
+            self.process(scan, pose)
 
     def on_scan(self, scan: LaserScan) -> None:
-        self.pending.append(scan)
-        while len(self.pending) > MAX_PENDING_SCANS:
-            dropped = self.pending.popleft()
-            self.node.log.warning("dropping scan %d: no odometry for it", dropped.seq)
-        self.drain()
-
-    def drain(self) -> None:
-        wait = self.node.config.local_map.odom_wait
-        while self.pending:
-            scan = self.pending[0]
-            newest_scan = self.pending[-1].stamp
-            if self.odom.covers(scan.stamp):
-                pose = self.odom.at(scan.stamp, interpolate_pose)
-            elif newest_scan - scan.stamp >= wait:
-                latest = self.odom.latest
-                pose = latest[1] if latest else (0.0, 0.0, 0.0)
-            else:
-                return
-            self.pending.popleft()
-            self.process(scan, pose)
+        for ready, pose in self.sync.add_primary(scan.stamp, scan):
+            self.process(ready, pose)
 
     def process(self, scan: LaserScan, pose: tuple[float, float, float]) -> None:
         self.core.process(scan.stamp, pose, scan.ranges, scan.angles, scan.range_min, scan.range_max,

@@ -2,11 +2,11 @@
 
 from .config import ConfigError, NavConfig, load_config
 from .node import Node, QueryError, TypedPublisher, add_common_args, run_service, service_parser, setup_logging
-from .sync import StampBuffer
+from .sync import StampBuffer, StampMatcher, interpolate_pose
 from .zconfig import DEFAULT_ENDPOINT, ZenohOptions, add_zenoh_args, router_options, zenoh_options
 
 __all__ = [
     "ConfigError", "NavConfig", "load_config", "Node", "QueryError", "TypedPublisher", "add_common_args",
-    "run_service", "service_parser", "setup_logging", "StampBuffer", "DEFAULT_ENDPOINT", "ZenohOptions",
+    "run_service", "service_parser", "setup_logging", "StampBuffer", "StampMatcher", "interpolate_pose", "DEFAULT_ENDPOINT", "ZenohOptions",
     "add_zenoh_args", "router_options", "zenoh_options",
 ]

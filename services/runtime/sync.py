@@ -8,10 +8,13 @@ recent history of one stream so a consumer can ask "what was the value at stamp 
 from __future__ import annotations
 
 import bisect
+import math
+from collections import deque
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
+M = TypeVar("M")
 
 
 class StampBuffer(Generic[T]):
@@ -67,3 +70,60 @@ class StampBuffer(Generic[T]):
         if interpolate is None:
             return self._items[i] if (t1 - stamp) < (stamp - t0) else self._items[i - 1]
         return interpolate(self._items[i - 1], self._items[i], (stamp - t0) / (t1 - t0))
+
+
+def interpolate_pose(a: tuple[float, float, float], b: tuple[float, float, float],
+                     f: float) -> tuple[float, float, float]:
+    """Linear interpolation of (x, y, yaw) poses, yaw the short way round."""
+    dyaw = math.atan2(math.sin(b[2] - a[2]), math.cos(b[2] - a[2]))
+    return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * dyaw)
+
+
+class StampMatcher(Generic[M, T]):
+    """Pairs each message of a primary stream with the value of a secondary stream at its stamp.
+
+    Messages wait (in order) until the secondary stream reaches their stamp; one that has waited
+    ``max_wait`` seconds of primary-stream time (newer primaries have arrived that much later) is paired
+    with the latest secondary value instead, or with ``fallback`` if there is none. At most
+    ``max_pending`` wait; older ones are dropped and counted.
+    """
+
+    def __init__(self, max_wait: float, max_pending: int, horizon: float = 5.0,
+                 interpolate: Callable[[T, T, float], T] | None = None, fallback: T | None = None):
+        self.secondary: StampBuffer[T] = StampBuffer(horizon)
+        self.max_wait = max_wait
+        self.max_pending = max_pending
+        self.interpolate = interpolate
+        self.fallback = fallback
+        self.dropped = 0
+        self._pending: deque[tuple[float, M]] = deque()
+
+    def add_secondary(self, stamp: float, value: T) -> list[tuple[M, T]]:
+        self.secondary.add(stamp, value)
+        return self._release()
+
+    def add_primary(self, stamp: float, msg: M) -> list[tuple[M, T]]:
+        self._pending.append((stamp, msg))
+        while len(self._pending) > self.max_pending:
+            self._pending.popleft()
+            self.dropped += 1
+        return self._release()
+
+    def _release(self) -> list[tuple[M, T]]:
+        out = []
+        while self._pending:
+            stamp, msg = self._pending[0]
+            if self.secondary.covers(stamp):
+                value = self.secondary.at(stamp, self.interpolate)
+            elif self._pending[-1][0] - stamp >= self.max_wait:
+                latest = self.secondary.latest
+                if latest is None and self.fallback is None:
+                    self._pending.popleft()
+                    self.dropped += 1
+                    continue
+                value = latest[1] if latest is not None else self.fallback
+            else:
+                break
+            self._pending.popleft()
+            out.append((msg, value))
+        return out
