@@ -46,6 +46,17 @@ def relative(a: tuple[float, float, float], b: tuple[float, float, float]) -> tu
     return (c * dx + s * dy, -s * dx + c * dy, float(wrap(b[2] - a[2])))
 
 
+def arc_step(pose: tuple[float, float, float], v: float, w: float, dt: float) -> tuple[float, float, float]:
+    """Exact unicycle motion over dt at constant (v, w): an arc, or a straight line when w is 0."""
+    x, y, yaw = pose
+    if abs(w) < 1e-9:
+        return (x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw)
+    yaw2 = yaw + w * dt
+    r = v / w
+    return (x + r * (math.sin(yaw2) - math.sin(yaw)), y - r * (math.cos(yaw2) - math.cos(yaw)),
+            math.atan2(math.sin(yaw2), math.cos(yaw2)))
+
+
 def box_corners(cx: float, cy: float, sx: float, sy: float, yaw: float) -> np.ndarray:
     half = np.array([[sx, sy], [-sx, sy], [-sx, -sy], [sx, -sy]]) / 2.0
     return half @ rot(yaw).T + (cx, cy)

@@ -35,7 +35,7 @@ class MotorBridgeService:
             from .p2os import P2OSBackend
 
             self.hardware = P2OSBackend(port, baudrate=baudrate, log=node.log)
-            self.hardware.start()
+            self.hardware.begin()
             node.every(POLL_PERIOD, self.poll_hardware)
         node.subscribe(keys.CMD_VEL, VelocityCommand, self.on_cmd_vel)
         node.subscribe(keys.ESTOP, EStop, self.on_estop)

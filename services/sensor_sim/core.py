@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.runtime.config import NavConfig
-from zenav.geometry import relative, wrap
+from zenav.geometry import arc_step as integrate
+from zenav.geometry import relative
 from zenav.scenario import MovingObstacle, Scenario
 
 from .world import World
@@ -28,17 +29,6 @@ class ScanData:
     stamp: float
     seq: int
     ranges: np.ndarray     # float32, NaN where nothing returned
-
-
-def integrate(pose: tuple[float, float, float], v: float, w: float, dt: float) -> tuple[float, float, float]:
-    """Exact unicycle motion over dt (an arc; a straight line when w is 0)."""
-    x, y, yaw = pose
-    if abs(w) < 1e-9:
-        return (x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw), yaw)
-    yaw2 = yaw + w * dt
-    r = v / w
-    return (x + r * (math.sin(yaw2) - math.sin(yaw)), y - r * (math.cos(yaw2) - math.cos(yaw)),
-            float(wrap(yaw2)))
 
 
 class MoverTrack:
