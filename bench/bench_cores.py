@@ -20,10 +20,11 @@ import numpy as np
 
 from schemas import Module, NavState
 from services.behavior import BehaviorCore
+from services.behavior.modules import reference
 from services.local_map import LocalMapCore
 from services.runtime import load_config
 from zenav import scenario
-from zenav.geometry import box_corners
+from zenav.raycast import box_edges, raycast
 
 PAPER_PATH_MS = 0.015
 TARGET_MS = 0.5
@@ -33,39 +34,24 @@ LASERS = {
 }
 
 
-def raycast(pose, angles, segments, circles, range_max):
-    x, y, yaw = pose
-    dx, dy = np.cos(angles + yaw), np.sin(angles + yaw)
-    sx, sy = segments[:, 0], segments[:, 1]
-    ex, ey = segments[:, 2] - sx, segments[:, 3] - sy
-    den = dx[:, None] * ey[None] - dy[:, None] * ex[None]
-    qx, qy = sx[None] - x, sy[None] - y
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (qx * ey[None] - qy * ex[None]) / den
-        u = (qx * dy[:, None] - qy * dx[:, None]) / den
-    hit = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
-    r = np.where(hit, t, np.inf).min(axis=1)
-    for cx, cy, cr in circles:
-        b = (x - cx) * dx + (y - cy) * dy
-        disc = b * b - ((x - cx) ** 2 + (y - cy) ** 2 - cr * cr)
-        with np.errstate(invalid="ignore"):
-            hit_t = -b - np.sqrt(disc)
-        r = np.minimum(r, np.where((disc >= 0) & (hit_t > 0), hit_t, np.inf))
-    r[r >= range_max] = np.inf
-    return r
+class ReferenceCore(BehaviorCore):
+    """The behavior core with FSTM's plain reference path adjustment (``modules/reference.py``): what the
+    fast routine is timed against; it decides the same, which this bench checks every cycle."""
+    free_space_tracking = staticmethod(reference.free_space_tracking)
 
 
 def measure(sc, angles, cycles, noise, seed):
+    """Closed loop driven by the fast core; the reference core gets the same inputs each cycle (the two
+    are timed in alternating order, so a busy machine slows both alike) and must decide the same."""
     cfg = load_config()
-    boxes, circles = sc.boxes(), sc.circles()
-    segments = np.array([np.concatenate((c[i], c[(i + 1) % 4]))
-                         for c in (box_corners(*b) for b in boxes) for i in range(4)])
+    segments, circles = box_edges(sc.boxes()), sc.circles()
     rng = np.random.default_rng(seed)
-    t_map, t_dec, t_fstm, points, episodes, reached = [], [], [], [], 0, 0
+    t_map, t_dec, t_ref, fstm_cycle, points, episodes, reached, differ = [], [], [], [], [], 0, 0, 0
     while len(t_map) < cycles:
         episodes += 1
-        local_map, core = LocalMapCore(cfg.local_map, cfg.robot), BehaviorCore(cfg)
-        core.set_goal(sc.goal.pose, sc.goal.tolerance, "bench")
+        local_map, core, ref = LocalMapCore(cfg.local_map, cfg.robot), BehaviorCore(cfg), ReferenceCore(cfg)
+        for c in (core, ref):
+            c.set_goal(sc.goal.pose, sc.goal.tolerance, "bench")
         pose = np.array(sc.robot.start, dtype=float)
         dt = 0.1
         for k in range(int(sc.time_limit / dt)):
@@ -73,14 +59,19 @@ def measure(sc, angles, cycles, noise, seed):
             ranges = ranges + rng.normal(0.0, noise, len(ranges))
             t0 = time.perf_counter()
             local_map.process(k * dt, tuple(pose), ranges, angles, 0.02, 5.6)
-            t1 = time.perf_counter()
-            d = core.step(k * dt, tuple(pose), local_map.points())
-            t2 = time.perf_counter()
-            t_map.append(t1 - t0)
-            t_dec.append(t2 - t1)
+            t_map.append(time.perf_counter() - t0)
+            pts = local_map.points()
+            timed = {}
+            for name, c in (("fast", core), ("ref", ref)) if k % 2 else (("ref", ref), ("fast", core)):
+                t0 = time.perf_counter()
+                timed[name] = c.step(k * dt, tuple(pose), pts)
+                timed[name + " s"] = time.perf_counter() - t0
+            d, d_ref = timed["fast"], timed["ref"]
+            t_dec.append(timed["fast s"])
+            t_ref.append(timed["ref s"])
+            differ += not same_decision(d, d_ref)
             points.append(len(local_map))
-            if d.module in (Module.FSTM, Module.CFM):
-                t_fstm.append(t2 - t1)
+            fstm_cycle.append(d.module in (Module.FSTM, Module.CFM))
             if d.nav_state == NavState.SUCCEEDED:
                 reached += 1
                 break
@@ -89,8 +80,18 @@ def measure(sc, angles, cycles, noise, seed):
                          d.angular * dt / 5)
             if len(t_map) >= cycles and episodes > 1:
                 break
-    return (np.array(t_map) * 1e3, np.array(t_dec) * 1e3, np.array(t_fstm) * 1e3, np.array(points),
-            episodes, reached)
+    fstm_cycle = np.array(fstm_cycle)
+    t_dec, t_ref = np.array(t_dec) * 1e3, np.array(t_ref) * 1e3
+    return (np.array(t_map) * 1e3, t_dec, t_dec[fstm_cycle], t_ref, t_ref[fstm_cycle], np.array(points),
+            episodes, reached, differ)
+
+
+def same_decision(a, b) -> bool:
+    """Bit for bit: command, module, event, reason, subgoal, gaps and FSTM's path."""
+    paths_equal = (a.path is None and b.path is None) or (
+        a.path is not None and b.path is not None and np.array_equal(a.path, b.path))
+    return (paths_equal and (a.linear, a.angular, a.module, a.event, a.reason, a.subgoal)
+            == (b.linear, b.angular, b.module, b.event, b.reason, b.subgoal) and np.array_equal(a.gaps, b.gaps))
 
 
 def row(name, ms):
@@ -112,12 +113,16 @@ def main():
     print(f"scenario {sc.name}: {len(sc.boxes())} boxes, {len(sc.circles())} cylinders; no global plan "
           f"(FSTM/CFM do the avoiding); noise {args.noise} m")
     for name, angles in LASERS.items():
-        t_map, t_dec, t_fstm, pts, episodes, reached = measure(sc, angles, args.cycles, args.noise, args.seed)
+        t_map, t_dec, t_fstm, t_ref, t_ref_fstm, pts, episodes, reached, differ = measure(
+            sc, angles, args.cycles, args.noise, args.seed)
         print(f"{name}: {len(t_map)} cycles in {episodes} episodes ({reached} reached the goal), "
               f"local map {int(np.median(pts))} points median, {pts.max()} max")
         print(row("local map (update + clear + renew)", t_map))
         print(row("behavior decision (all cycles)", t_dec))
         print(row("behavior decision (FSTM/CFM cycles)", t_fstm))
+        print(row("  reference adjustment (all cycles)", t_ref))
+        print(row("  reference adjustment (FSTM/CFM cycles)", t_ref_fstm))
+        print(f"  decisions differing from the reference: {differ} of {len(t_dec)}")
     print(f"paper (Kang et al. 2008, Pentium IV 1.86 GHz): {PAPER_PATH_MS} ms to compute the collision-free path")
 
 

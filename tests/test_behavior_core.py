@@ -9,11 +9,13 @@ from schemas import Module, NavState
 from services.behavior import BehaviorCore
 from services.behavior.modules.cfm import contour_following
 from services.behavior.modules.common import clearances, polyline_distance
+from services.behavior.modules import fstm, reference
 from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
 from services.runtime import load_config
 from zenav import scenario
-from zenav.geometry import box_corners, distance_to_boxes, distance_to_circles
+from zenav.geometry import distance_to_boxes, distance_to_circles
+from zenav.raycast import box_edges, raycast
 
 CFG = load_config()
 B, ROBOT = CFG.behavior, CFG.robot
@@ -119,6 +121,40 @@ def test_adjusted_paths_clear_every_point_in_random_clutter():
             assert clearance_of(res.path, pts) >= MINIMUM - SLACK
             assert abs(res.theta) <= math.pi / 2 + 1e-9            # a gap in front
     assert checked >= 20
+
+
+def random_clutter(rng):
+    parts = []
+    for _ in range(rng.integers(3, 9)):
+        cx, cy = rng.uniform(0.4, 3.0), rng.uniform(-2.5, 2.5)
+        sx, sy = rng.uniform(0.05, 0.6, 2)
+        parts.append(box(cx - sx, cy - sy, cx + sx, cy + sy))
+    pts = np.vstack(parts) + rng.normal(0.0, 0.01, (1, 2))
+    return pts[np.hypot(pts[:, 0], pts[:, 1]) > rng.uniform(0.2, 0.45)]    # sometimes in a passage
+
+
+def test_fast_fstm_routines_return_exactly_what_the_plain_reference_does():
+    """fstm.adjust_path / distance_histogram are the reference's procedures rewritten for speed: on random
+    clutter, every candidate gap gets the same path (bit for bit), bends and verdict, and the histogram
+    the same bins and points."""
+    rng = np.random.default_rng(11)
+    bent = rejected = 0
+    for _ in range(60):
+        pts = random_clutter(rng)
+        fast_hist, plain_hist = fstm.distance_histogram(pts, B), reference.distance_histogram(pts, B)
+        for name in ("points", "bearing", "rng", "bins"):
+            assert np.array_equal(getattr(fast_hist, name), getattr(plain_hist, name))
+        gaps, _ = fstm.find_gaps(fast_hist, rng.uniform(-1.0, 1.0), B, ROBOT)
+        for gap in gaps:
+            fast = fstm.adjust_path(gap[:2], pts, ROBOT, B)
+            plain = reference.adjust_path(gap[:2], pts, ROBOT, B)
+            assert fast[1:] == plain[1:]
+            assert (fast[0] is None) == (plain[0] is None)
+            if fast[0] is not None:
+                assert np.array_equal(fast[0], plain[0])
+                bent += fast[1] > 0
+            rejected += fast[0] is None
+    assert bent >= 50 and rejected >= 20                           # both outcomes were exercised
 
 
 # --- CFM ----------------------------------------------------------------------------------------------
@@ -297,37 +333,13 @@ def test_without_a_replanner_a_dead_end_waits():
 
 
 # --- closed loop through both cores --------------------------------------------------------------------
-def raycast(pose, angles, segments, circles, range_max):
-    """Ranges from ``pose`` against line segments (K x 4) and circles (M x 3); inf = no return."""
-    x, y, yaw = pose
-    dx, dy = np.cos(angles + yaw), np.sin(angles + yaw)
-    sx, sy = segments[:, 0], segments[:, 1]
-    ex, ey = segments[:, 2] - sx, segments[:, 3] - sy
-    den = dx[:, None] * ey[None] - dy[:, None] * ex[None]
-    qx, qy = sx[None] - x, sy[None] - y
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (qx * ey[None] - qy * ex[None]) / den
-        u = (qx * dy[:, None] - qy * dx[:, None]) / den
-    hit = (np.abs(den) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
-    r = np.where(hit, t, np.inf).min(axis=1)
-    for cx, cy, cr in circles:
-        b = (x - cx) * dx + (y - cy) * dy
-        disc = b * b - ((x - cx) ** 2 + (y - cy) ** 2 - cr * cr)
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        r = np.minimum(r, np.where((disc >= 0) & (t > 0), t, np.inf))
-    r[r >= range_max] = np.inf
-    return r
-
-
 @pytest.mark.parametrize("beams", [181, 682])
 def test_default_scenario_reaches_the_goal_through_both_cores_without_touching_anything(beams):
     """Laser -> local map -> selector -> unicycle, with no global planner at all (straight line to the
     goal): FSTM alone must take the robot around the crate, the pillar and the cabinet."""
     sc = scenario.load("default")
     boxes, circles = sc.boxes(), sc.circles()
-    segments = np.array([np.concatenate((c[i], c[(i + 1) % 4])) for c in (box_corners(*b) for b in boxes)
-                         for i in range(4)])
+    segments = box_edges(boxes)
     angles = (np.linspace(-math.pi / 2, math.pi / 2, 181) if beams == 181
               else (np.arange(44, 726) - 384) * 2 * math.pi / 1024)
     local_map = LocalMapCore(CFG.local_map, ROBOT)

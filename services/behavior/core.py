@@ -71,6 +71,11 @@ _NO_GAPS = np.empty((0, 3), np.float32)
 
 
 class BehaviorCore:
+    #: the routines of the cycle that do the geometry; ``bench/bench_cores.py`` times a subclass with the
+    #: plain reference path adjustment (``modules/reference.py``) beside this one
+    goal_tracking = staticmethod(goal_tracking)
+    free_space_tracking = staticmethod(free_space_tracking)
+
     def __init__(self, cfg: NavConfig, replanner: Replanner | None = None):
         self.cfg = cfg
         self.b = cfg.behavior
@@ -142,12 +147,12 @@ class BehaviorCore:
                             NavState.SUCCEEDED, 0.0)
 
         # what the checks want this cycle
-        gtm = goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
+        gtm = self.goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
         fstm: FstmResult | None = None
         cfm: CfmResult | None = None
         if gtm.blocked or self.module in (Module.FSTM, Module.CFM):
-            fstm = free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
-                                       self.cfg.local_map.resolution)
+            fstm = self.free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
+                                            self.cfg.local_map.resolution)
             if fstm.feasible:
                 cfm = contour_following(pts, fstm.subgoal, self.b, self.robot)
         if not gtm.blocked:
@@ -181,7 +186,7 @@ class BehaviorCore:
                 if self._replan(stamp, pose, pts):
                     self._switch(Module.PRM, stamp)
                     event, reason = "E3", "waiting: " + self._replan_reason
-                    gtm = goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
+                    gtm = self.goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
                 else:
                     reason = f"waiting {self._wait.waited(stamp):.1f} s: " + self._replan_reason
             else:
@@ -191,7 +196,7 @@ class BehaviorCore:
             if wanted == Module.PRM and stamp - self._last_replan >= self.b.wait_retry:
                 if self._replan(stamp, pose, pts):
                     reason = "replanned: " + self._replan_reason
-                    gtm = goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
+                    gtm = self.goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
                 else:
                     reason = self._replan_reason
         else:
@@ -206,7 +211,7 @@ class BehaviorCore:
                     ok = self._replan(stamp, pose, pts)
                     reason = why + ("; " + self._replan_reason)
                     if ok:
-                        gtm = goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
+                        gtm = self.goal_tracking(self._tracker(pose), pose, pts, self.b, self.robot)
             else:
                 reason = f"{self.module.value} until {wanted.value} is wanted {self.b.hysteresis_cycles} " \
                          f"cycles ({self._pending_count} so far): {why}"

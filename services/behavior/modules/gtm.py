@@ -94,19 +94,30 @@ def path_violations(points: np.ndarray, path: np.ndarray, clearance: float) -> n
     return d < np.minimum(clearance, to_robot - 1e-3)
 
 
+def _point_to_base(xy: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
+    """One map-frame point -> the base frame: :func:`to_base`'s arithmetic without its array overhead."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    dx, dy = float(xy[0]) - pose[0], float(xy[1]) - pose[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy])
+
+
 def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
                   cfg: BehaviorConfig, robot: RobotConfig) -> GtmResult:
     s, offset = tracker.project((pose[0], pose[1]))
     far = min(s + cfg.front_trigger, tracker.length)
     ahead = min(s + cfg.lookahead, tracker.length)
-    target = to_base(tracker.point_at(ahead)[None, :], pose)[0]
-    far_pt = to_base(tracker.point_at(far)[None, :], pose)[0]
+    target = _point_to_base(tracker.point_at(ahead), pose)
+    far_pt = _point_to_base(tracker.point_at(far), pose)
     rest = to_base(tracker.between(ahead, far), pose) if far > ahead + EPS else np.empty((0, 2))
     check = np.vstack(([0.0, 0.0], target, rest))
     _, minimum = clearances(cfg, robot)
     blocked_at = math.inf
     if len(points):
-        near = points[np.hypot(points[:, 0], points[:, 1]) <= cfg.front_trigger + minimum]
+        # only points within the minimum clearance of the check path's bounding box can block it
+        lo, hi = check.min(axis=0) - minimum, check.max(axis=0) + minimum
+        x, y = points[:, 0], points[:, 1]
+        near = points[(x > lo[0]) & (x < hi[0]) & (y > lo[1]) & (y < hi[1])]
+        near = near[np.hypot(near[:, 0], near[:, 1]) <= cfg.front_trigger + minimum]
         if len(near):
             bad = path_violations(near, check, minimum)
             if bad.any():
