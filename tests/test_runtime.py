@@ -1,10 +1,5 @@
 """The shared runtime: config, zenoh options, stamp matching, and a node that survives bad input."""
 
-import os
-import signal
-import subprocess
-import sys
-import textwrap
 import time
 
 import pytest
@@ -116,3 +111,19 @@ def test_stamp_matcher_holds_a_message_until_the_other_stream_reaches_its_stamp(
     n = StampMatcher(max_wait=0.1, max_pending=5)
     n.add_primary(0.0, "x")
     assert n.add_primary(0.2, "y") == [] and n.dropped == 1
+
+
+def test_a_service_stops_within_two_seconds_even_after_its_router_is_gone(tmp_path):
+    # compose down may stop the router before a service: no publish or close may then hang the exit.
+    from zenav.testing import Router, ServiceProcess
+
+    router = Router().__enter__()
+    try:
+        with Probe(router.endpoint) as probe:
+            svc = ServiceProcess("sensor_sim", router.endpoint, "--realtime", log_dir=tmp_path)
+            probe.wait_alive("sensor_sim", timeout=30)
+    finally:
+        router.__exit__(None, None, None)
+    code, took = svc.stop()
+    assert took < 2.0, svc.log()
+    assert code == 0, svc.log()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 import signal
 import sys
 import time
@@ -116,37 +115,9 @@ def _session(args):
     return zenoh.open(zenoh_options(args).to_config())
 
 
-def _summarise(value, full: bool):
-    if isinstance(value, np.ndarray):
-        if full:
-            return value.tolist()
-        finite = value[np.isfinite(value)] if value.dtype.kind == "f" else value
-        s = {"array": value.dtype.str, "shape": list(value.shape)}
-        if finite.size:
-            s |= {"min": round(float(finite.min()), 4), "max": round(float(finite.max()), 4)}
-        return s
-    if isinstance(value, dict):
-        return {k: _summarise(v, full) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_summarise(v, full) for v in value]
-    if hasattr(value, "value") and not isinstance(value, (int, float, str, bool)):
-        return value.value
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    return value
-
-
-def _decoder_for(key: str, robot_prefix: str):
-    from schemas import MESSAGE_FOR_KEY, Keys
-
-    suffix = Keys(robot_prefix).suffix(key)
-    if suffix.startswith("alive/"):
-        return None
-    return MESSAGE_FOR_KEY.get(suffix)
-
-
 def cmd_echo(args: argparse.Namespace) -> int:
-    from schemas import MessageError, robot_namespace
+    from schemas import robot_namespace
+    from zenav.zenoh_cli_codec import decode_payload
 
     robot = robot_namespace(args.robot)
     # A key under the namespace (robot/r1/scan) or a wildcard is taken as it is; anything else is a suffix.
@@ -167,16 +138,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
                 k, payload = q.get(timeout=0.1)
             except queue.Empty:
                 continue
-            typ = _decoder_for(k, robot)
-            if typ is None:
-                line = {"key": k, "bytes": len(payload)}
-            else:
-                try:
-                    msg = typ.decode(payload)
-                    line = {"key": k, "type": typ.__name__, **_summarise(dict(msg), args.full)}
-                except MessageError as exc:
-                    line = {"key": k, "error": str(exc)}
-            print(json.dumps(line, default=str), flush=True)
+            print(json.dumps(decode_payload(k, payload, full=args.full), default=str), flush=True)
             count["n"] += 1
     finally:
         sub.undeclare()
@@ -186,6 +148,7 @@ def cmd_echo(args: argparse.Namespace) -> int:
 
 def cmd_topics(args: argparse.Namespace) -> int:
     from schemas import robot_namespace
+    from zenav.health import alive_services
 
     robot = robot_namespace(args.robot)
     import threading
@@ -205,8 +168,7 @@ def cmd_topics(args: argparse.Namespace) -> int:
         deadline = t0 + args.duration
         while time.monotonic() < deadline:
             time.sleep(0.05)
-        alive = sorted(str(r.ok.key_expr).split("/alive/")[-1]
-                       for r in session.liveliness().get(f"{robot}/alive/**", timeout=1.0) if r.ok is not None)
+        alive = sorted(alive_services(session, robot, timeout=1.0))
     finally:
         sub.undeclare()
         session.close()

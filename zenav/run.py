@@ -20,6 +20,7 @@ from schemas import (BehaviorState, Goal, Keys, Message, MessageError, NavState,
                      Pose, SimControl, SimTruth, keys)
 from services.runtime.zconfig import ZenohOptions, router_options
 from zenav.geometry import path_length
+from zenav.health import alive_services
 from zenav.scenario import Scenario
 from zenav.supervisor import SERVICES, Supervisor
 
@@ -160,9 +161,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         publishers[suffix].put(msg.encode())
 
     def alive() -> set[str]:
-        prefix = robot_keys.alive("")
-        return {str(r.ok.key_expr)[len(prefix):] for r in session.liveliness().get(robot_keys.alive("**"), timeout=1.0)
-                if r.ok is not None}
+        return alive_services(session, opts.robot, timeout=1.0)
 
     def wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout

@@ -137,12 +137,9 @@ class Probe:
 
     def alive(self) -> set[str]:
         """Services whose liveliness token is up right now."""
-        prefix = self.keys.alive("")
-        names = set()
-        for reply in self.session.liveliness().get(self.keys.alive("**"), timeout=2.0):
-            if reply.ok is not None:
-                names.add(str(reply.ok.key_expr)[len(prefix):])
-        return names
+        from zenav.health import alive_services
+
+        return alive_services(self.session, self.keys.robot, timeout=2.0)
 
     def wait_alive(self, *services: str, timeout: float = 20.0) -> None:
         wait_until(lambda: set(services) <= self.alive(), timeout, f"liveliness of {', '.join(services)}",

@@ -18,6 +18,13 @@ import zenoh
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 MODES = ("client", "peer", "router")
 
+# With congestion control BLOCK (our publishers), a put waits while the link's queue is full; zenoh's
+# defaults let that last 5 s and notice a dead peer only after a 10 s lease. A service must stop within
+# 2 s and a robot must notice a lost router quickly, so: close a link stuck for 1 s (it reconnects),
+# and a 5 s lease (keep-alives every 1.25 s).
+BLOCK_WAIT_BEFORE_CLOSE_US = 1_000_000
+LEASE_MS = 5_000
+
 
 def _split(value: str | None) -> list[str]:
     return [v.strip() for v in (value or "").split(",") if v.strip()]
@@ -50,6 +57,10 @@ class ZenohOptions:
             cfg.insert_json5("listen/endpoints", json.dumps(self.listen))
         cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.scouting))
         cfg.insert_json5("transport/shared_memory/enabled", json.dumps(self.shm))
+        if not self.config_file:  # a user's own zenoh config file keeps its own transport settings
+            cfg.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close",
+                             json.dumps(BLOCK_WAIT_BEFORE_CLOSE_US))
+            cfg.insert_json5("transport/link/tx/lease", json.dumps(LEASE_MS))
         return cfg
 
     def describe(self) -> str:

@@ -1,0 +1,66 @@
+"""A Zenoh router in a Python process: ``python -m zenav.router --listen tcp/0.0.0.0:7447``.
+
+For machines with no ``zenohd`` and no ``eclipse/zenoh`` image (the compose CI override runs the project's
+own image with this as the router). It routes only: no REST plugin, no storages; those exist in ``zenohd``.
+Multicast scouting and shared memory are off (``router_options``). SIGTERM/SIGINT set a flag that the main
+loop polls, then the session is closed in ``finally`` (DESIGN 8: a session left open can hang the exit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import signal
+import sys
+import time
+
+POLL = 0.1  # s between checks of the stop flag: `docker compose down` returns within about this
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m zenav.router", description=__doc__.splitlines()[0])
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="endpoint to listen on, repeatable (env ZENOH_LISTEN, comma-separated; "
+                        "default tcp/0.0.0.0:7447)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    stop = {"flag": False}
+
+    def on_signal(signum, frame):
+        stop["flag"] = True
+
+    # Handlers first: as PID 1 in a container, a signal with no handler is ignored, not fatal.
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(stream=sys.stderr, level=logging.INFO,
+                        format="%(asctime)s %(levelname)-5s %(name)s: %(message)s", datefmt="%H:%M:%S")
+    log = logging.getLogger("zenav.router")
+
+    import zenoh
+
+    from services.runtime.zconfig import router_options
+
+    env_listen = [e.strip() for e in os.environ.get("ZENOH_LISTEN", "").split(",") if e.strip()]
+    listen = args.listen or env_listen or ["tcp/0.0.0.0:7447"]
+    try:
+        session = zenoh.open(router_options(listen).to_config())
+    except zenoh.ZError as exc:
+        log.error("cannot start the router on %s: %s", ", ".join(listen), exc)
+        return 1
+    try:
+        log.info("router %s listening on %s", session.zid(), ", ".join(listen))
+        while not stop["flag"]:
+            time.sleep(POLL)
+        log.info("stopping")
+    finally:
+        session.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
