@@ -7,10 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from zenav.testing import MRPB_DATA
+
 from zenav.mapio import MapError, load_map_yaml, load_mrpb_tests, read_pgm, save_map_yaml
 from zenav.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
-MRPB = Path(__file__).resolve().parents[2] / "shared" / "data" / "mrpb"
+MRPB = MRPB_DATA
+needs_mrpb = pytest.mark.skipif(not MRPB.is_dir(), reason=f"MRPB data not at {MRPB} (set ZENAV_DATA)")
 MRPB_MAPS = sorted(p.parent.name for p in MRPB.glob("*/map.yaml"))
 MRPB_TESTS = sorted(p.parent.name for p in MRPB.glob("*/config.txt"))
 
@@ -38,6 +41,7 @@ PIXELS = np.array([[0, 0, 0], [205, 205, 205], [254, 254, 254]], dtype=np.uint8)
 
 
 # --- MRPB -------------------------------------------------------------------------------------------------
+@needs_mrpb
 def test_mrpb_has_its_nine_maps():
     assert len(MRPB_MAPS) == 9, MRPB_MAPS
 
@@ -69,6 +73,7 @@ def test_every_mrpb_start_goal_test_reads(name):
             assert -19 < x < 19 and -19 < y < 19 and -3.2 < yaw < 3.2
 
 
+@needs_mrpb
 def test_maze_tests_are_read_in_file_order():
     tests = load_mrpb_tests(MRPB / "maze")
     assert tests[0] == ((8.671, -12.264, 1.571), (2.881, 10.824, 3.142))

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from zenav.testing import MRPB_DATA
 from scipy.ndimage import distance_transform_edt
 
 from services.planner.core import PlannerCore
@@ -15,7 +16,8 @@ from zenav.mapio import load_map_yaml, load_mrpb_tests
 from zenav.maps import OCCUPIED, UNKNOWN, OccupancyGrid
 from zenav.scenario import Scenario
 
-MRPB = Path(__file__).resolve().parents[2] / "shared" / "data" / "mrpb"
+MRPB = MRPB_DATA
+needs_mrpb = pytest.mark.skipif(not MRPB.is_dir(), reason=f"MRPB data not at {MRPB} (set ZENAV_DATA)")
 CFG = load_config()
 RADIUS = CFG.robot.radius
 MEMORY = CFG.planner.replan_memory
@@ -74,6 +76,7 @@ def crosses(poses: np.ndarray, x: float, y0: float, y1: float) -> bool:
 
 
 # --- MRPB ------------------------------------------------------------------------------------------------
+@needs_mrpb
 def test_maze_known_start_goal_gives_a_collision_free_path():
     grid = load_map_yaml(MRPB / "maze" / "map.yaml")
     (sx, sy, _), (gx, gy, gyaw) = load_mrpb_tests(MRPB / "maze")[0]

@@ -11,9 +11,10 @@ import yaml
 
 from schemas import Goal, Keys, Path as PathMsg, PathReason, Pose, Pose2D, ReplanReply, ReplanRequest, keys
 from services.runtime import load_config
-from zenav.testing import Probe, ServiceProcess
+from zenav.testing import MRPB_DATA, Probe, ServiceProcess
 
-MRPB = Path(__file__).resolve().parents[2] / "shared" / "data" / "mrpb"
+MRPB = MRPB_DATA
+needs_mrpb = pytest.mark.skipif(not MRPB.is_dir(), reason=f"MRPB data not at {MRPB} (set ZENAV_DATA)")
 MEMORY = load_config().planner.replan_memory
 TIMEOUT = 10.0
 
@@ -126,6 +127,7 @@ def test_a_request_for_another_robot_never_touches_this_robots_map(router, probe
         assert takes_upper_corridor(ask(probe, request(2.0, goal=goal), robot="robot/r2")().path)
 
 
+@needs_mrpb
 def test_map_server_map_plans_and_a_bad_map_exits_naming_file_and_field(router, probe, tmp_path):
     probe.record(keys.PLAN)
     maze = MRPB / "maze" / "map.yaml"

@@ -1,7 +1,6 @@
 """Scenario files: validation errors name the field, worlds from maps, unknown obstacles, moving people."""
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +11,9 @@ from services.sensor_sim.world import World
 from zenav import scenario as scenario_mod
 from zenav.maps import OCCUPIED
 from zenav.scenario import LASER_PROFILES, MovingObstacle, Scenario, ScenarioError
+from zenav.testing import MRPB_DATA
 
-MRPB = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mrpb"
+MRPB = MRPB_DATA
 
 
 def test_every_builtin_scenario_loads_and_its_start_is_free():

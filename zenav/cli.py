@@ -255,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--robot", default="robot/r1", help="robot namespace (default robot/r1)")
     up.add_argument("--config", help="config file merged over the defaults")
     up.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", help="config override")
-    up.add_argument("--controller", choices=("kang2008",), help="behavior controller")
+    up.add_argument("--controller", choices=("kang2008", "dwa"), help="behavior controller (default kang2008)")
     up.add_argument("--out", default="out", help="folder for the trajectory PNG, run JSON and logs (default out)")
     up.set_defaults(func=cmd_up)
 
@@ -298,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     cfg.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     cfg.set_defaults(func=cmd_config)
 
+    sub.add_parser("bench", help="run a benchmark suite: paper, barn-train, barn-test, mrpb or scenario files "
+                                 "(zenav bench --help)", add_help=False)
+
     scen = sub.add_parser("scenarios", help="list the built-in scenarios")
     scen.set_defaults(func=cmd_scenarios)
     return p
@@ -306,6 +309,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    if argv and argv[0] == "bench":
+        # The suite runner has its own parser (suites, controllers, seeds, data folder).
+        from zenav.bench import main as bench_main
+
+        return bench_main(argv[1:])
     if argv and argv[0] == "run":
         # Everything after the service name belongs to the service's own parser.
         if len(argv) < 2 or argv[1] not in SERVICE_NAMES:

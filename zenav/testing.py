@@ -25,6 +25,13 @@ from schemas import MESSAGE_FOR_KEY, Keys, Message, MessageError
 from services.runtime.zconfig import ZenohOptions, router_options
 
 
+#: The benchmark data (BARN, MRPB) the tests and benchmarks read: ``$ZENAV_DATA``, else ``../shared/data``
+#: beside the project's folder (where CI puts it). It is never committed to the project.
+SHARED_DATA = Path(os.environ.get("ZENAV_DATA") or Path(__file__).resolve().parents[2] / "shared" / "data")
+MRPB_DATA = SHARED_DATA / "mrpb"
+BARN_DATA = SHARED_DATA / "barn"
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))

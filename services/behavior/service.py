@@ -16,6 +16,7 @@ from schemas import (BehaviorState, Goal, LocalGrid, NavState, NavStatus, Path, 
 from services.runtime import Node, QueryError, StampMatcher, interpolate_pose, run_service, service_parser
 
 from .core import BehaviorCore, Decision
+from .dwa import DWACore
 
 POSE_WAIT = 0.5          # s of grid time to wait for the pose at a grid's stamp
 MAX_PENDING_GRIDS = 10
@@ -28,7 +29,8 @@ class BehaviorService:
         self.node = node
         self.controller = controller or node.config.behavior.controller
         self._now = 0.0          # stamp of the grid being decided (a replan request carries it)
-        self.core = BehaviorCore(node.config, self.replan)
+        core_type = DWACore if self.controller == "dwa" else BehaviorCore
+        self.core = core_type(node.config, self.replan)
         # A grid is decided with the pose at its stamp; without any pose it cannot be (no fallback).
         self.sync: StampMatcher[LocalGrid, PoseT] = StampMatcher(POSE_WAIT, MAX_PENDING_GRIDS,
                                                                  interpolate=interpolate_pose)
@@ -95,7 +97,15 @@ class BehaviorService:
     # -- one cycle ----------------------------------------------------------------------------------------
     def decide(self, grid: LocalGrid, pose: PoseT) -> None:
         self._now = grid.stamp
-        d: Decision = self.core.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64))
+        try:
+            d: Decision = self.core.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64))
+        except Exception:
+            # A bug in the core must not leave the base running on its last command, nor stall lockstep:
+            # answer this grid with a stop, say why, and try again on the next one.
+            self.node.log.exception("decision failed on grid %d; commanding a stop", grid.seq)
+            self.pub_cmd.put(VelocityCommand(stamp=grid.stamp, seq=grid.seq, linear=0.0, angular=0.0,
+                                             source="ERROR", scan_seq=grid.scan_seq))
+            return
         self.pub_cmd.put(VelocityCommand(stamp=grid.stamp, seq=grid.seq, linear=d.linear, angular=d.angular,
                                          source=d.module.value, scan_seq=grid.scan_seq))
         gaps = np.asarray(d.gaps, np.float32).reshape(-1, 3) if d.gaps is not None else None
@@ -122,5 +132,6 @@ class BehaviorService:
 
 def main(argv: list[str] | None = None) -> int:
     parser = service_parser("behavior", "Behavior selector: GTM, FSTM, CFM, PRM, WM -> cmd_vel.")
-    parser.add_argument("--controller", choices=("kang2008",), help="override behavior.controller")
+    parser.add_argument("--controller", choices=("kang2008", "dwa"),
+                        help="kang2008 (the paper's selector) or dwa (the baseline); overrides behavior.controller")
     return run_service("behavior", parser, lambda node, args: BehaviorService(node, args.controller), argv)

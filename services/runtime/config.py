@@ -89,6 +89,26 @@ class BehaviorConfig(_Section):
         return self
 
 
+class DWAConfig(_Section):
+    arc_length: float = Pos
+    arc_step: float = Pos
+    linear_samples: int = Field(ge=2)
+    angular_samples: int = Field(ge=3)
+    heading_weight: float = NonNeg
+    dist_weight: float = NonNeg
+    velocity_weight: float = NonNeg
+    dist_margin: float = NonNeg
+    dist_cap: float = Pos
+    heading_time: float = Pos
+    lookahead: float = Pos
+    period: float = Pos
+    max_period: float = Pos
+    replan_period: float = Pos
+    stuck_time: float = Pos
+    register_range: float = Pos
+    points_range: float = Pos
+
+
 class PlannerConfig(_Section):
     resolution: float = Pos
     inflation_margin: float = NonNeg
@@ -108,6 +128,7 @@ class NavConfig(_Section):
     motor_bridge: MotorBridgeConfig
     local_map: LocalMapConfig
     behavior: BehaviorConfig
+    dwa: DWAConfig
     planner: PlannerConfig
     sim: SimConfig
 

@@ -58,6 +58,28 @@ behavior:
   replan_timeout: 1.0         # s to wait for planner/replan
   wait_retry: 1.0             # s (by stamps) between PRM's/WM's calls to the planner
 
+dwa:
+  # The baseline controller (Fox, Burgard, Thrun 1997), selected with behavior.controller: dwa or
+  # --controller dwa. Tuned on BARN train only; docs/benchmarks.md.
+  arc_length: 1.5             # m of each arc that is checked (> the 0.125 m braking distance from 0.5 m/s
+                              #   at 1 m/s^2, and about 3 BARN cells beyond it)
+  arc_step: 0.05              # m between checked points of an arc (finer than a 0.15 m BARN pole)
+  linear_samples: 9           # v samples across the window
+  angular_samples: 21         # w samples across the window
+  heading_weight: 1.0         # Fox's alpha: turn toward the target
+  dist_weight: 0.6            # Fox's beta: prefer arcs that stay clear for long
+  velocity_weight: 0.4        # Fox's gamma: drive fast
+  dist_margin: 0.08           # m of edge clearance below which an arc counts as blocked for dist
+  dist_cap: 1.0               # m of clear arc beyond which an arc is "clear enough"
+  heading_time: 0.6           # s along the rollout where the heading term is evaluated
+  lookahead: 1.2              # m along the global plan of the heading target
+  period: 0.1                 # s; the control period until two stamps have been seen
+  max_period: 0.5             # s; longer gaps between stamps (a pause) do not widen the window
+  replan_period: 2.0          # s (stamps) between two replans
+  stuck_time: 6.0             # s without 0.2 m of progress along the plan before replanning
+  register_range: 3.0         # m; local-map points this close are sent to the planner
+  points_range: 4.0           # m; local-map points farther than this are ignored by the rollouts
+
 planner:
   resolution: 0.05            # m per cell of the planner's grid for primitive worlds
   inflation_margin: 0.0       # m added to the robot radius: cells nearer than that are blocked. 0, because

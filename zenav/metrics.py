@@ -1,0 +1,132 @@
+"""Per-run metrics from a :class:`zenav.run.RunResult` and its scenario.
+
+All come from the simulator's ground truth (``sim/truth`` rows: t, x, y, yaw, v, w, clearance, where
+clearance is the distance from the robot's edge to the nearest static or moving obstacle):
+
+- ``success``, ``collision`` (any contact; a run with a collision is never a success), ``timeout``;
+- ``time`` (simulated s) and ``path_length`` (m) of the driven path;
+- ``min_clearance`` (m, robot edge to obstacle);
+- ``unsafe_fraction``: MRPB's safety metric, the share of travel time with clearance below
+  ``safety_distance`` (0.1 m from the robot's edge by default);
+- ``mean_abs_accel``: MRPB's velocity smoothness, mean |dv/dt| (m/s^2) of the true linear velocity
+  over travel time;
+- ``corridor_offset_mean`` / ``_max``: distance of the robot's centre from the centre line of the
+  scenario's ``corridors`` while it is inside one (NaN when the scenario marks none or the robot never
+  entered one);
+- ``behavior_switches`` (changes of the active module);
+- ``barn_score_k2`` / ``barn_score_k4`` when a T_opt is given (BARN worlds): success * T_opt /
+  clip(T, k T_opt, 8 T_opt).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .benchmarks import barn_score
+from .scenario import Scenario
+
+SAFETY_DISTANCE = 0.10   # m from the robot's edge (MRPB's safety distance is a parameter; 0.1 m is ours)
+
+
+@dataclass
+class RunMetrics:
+    scenario: str
+    controller: str
+    seed: int
+    success: bool
+    collision: bool
+    timeout: bool
+    reason: str
+    time: float
+    path_length: float
+    min_clearance: float
+    unsafe_fraction: float
+    mean_abs_accel: float
+    corridor_offset_mean: float
+    corridor_offset_max: float
+    behavior_switches: int
+    collisions: int
+    lockstep_timeouts: int
+    wall_time: float
+    speedup: float
+    t_opt: float = math.nan
+    barn_score_k2: float = math.nan
+    barn_score_k4: float = math.nan
+
+    def row(self) -> dict:
+        return asdict(self)
+
+
+def unsafe_fraction(t: np.ndarray, clearance: np.ndarray, safety_distance: float = SAFETY_DISTANCE) -> float:
+    """Share of the time (each row weighted by the time to the next) with clearance below the distance."""
+    if len(t) < 2:
+        return 0.0
+    dt = np.diff(t)
+    total = float(dt.sum())
+    if total <= 0:
+        return 0.0
+    return float(dt[clearance[:-1] < safety_distance].sum() / total)
+
+
+def mean_abs_accel(t: np.ndarray, v: np.ndarray) -> float:
+    """Mean |dv/dt| over the run, time-weighted: total variation of v divided by the duration."""
+    if len(t) < 2:
+        return 0.0
+    duration = float(t[-1] - t[0])
+    if duration <= 0:
+        return 0.0
+    return float(np.abs(np.diff(v)).sum() / duration)
+
+
+def corridor_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Distance of each position inside one of the scenario's corridors from that corridor's centre line
+    (positions in no corridor are left out). A position is inside when its projection falls on the
+    segment and it is within half the width of it."""
+    out = []
+    for c in scenario.corridors:
+        a, b = np.asarray(c.start, float), np.asarray(c.end, float)
+        ab = b - a
+        length = float(np.hypot(*ab))
+        if length <= 0:
+            continue
+        u = ab / length
+        rel = xy - a
+        along = rel @ u
+        across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+        inside = (along >= 0) & (along <= length) & (across <= c.width / 2)
+        out.append(across[inside])
+    return np.concatenate(out) if out else np.empty(0)
+
+
+def run_metrics(result, scenario: Scenario, *, controller: str = "kang2008", t_opt: float | None = None,
+                safety_distance: float = SAFETY_DISTANCE) -> RunMetrics:
+    """The metrics of one run (``result`` is a RunResult; an empty trajectory gives NaN figures)."""
+    traj = np.asarray(result.trajectory, dtype=np.float64).reshape(-1, 7)
+    collision = result.collisions > 0 or bool(result.collision_points)
+    success = bool(result.success) and not collision
+    if len(traj):
+        t, xy, v, clear = traj[:, 0], traj[:, 1:3], traj[:, 4], traj[:, 6]
+        unsafe = unsafe_fraction(t, clear, safety_distance)
+        accel = mean_abs_accel(t, v)
+        offs = corridor_offsets(xy, scenario)
+        off_mean = float(offs.mean()) if len(offs) else math.nan
+        off_max = float(offs.max()) if len(offs) else math.nan
+        min_clear = float(clear.min())
+    else:
+        unsafe = accel = off_mean = off_max = min_clear = math.nan
+    m = RunMetrics(
+        scenario=scenario.name, controller=controller, seed=scenario.seed, success=success,
+        collision=collision, timeout=bool(result.timeout) and not success, reason=result.reason,
+        time=float(result.time), path_length=float(result.path_length), min_clearance=min_clear,
+        unsafe_fraction=unsafe, mean_abs_accel=accel, corridor_offset_mean=off_mean, corridor_offset_max=off_max,
+        behavior_switches=int(result.behavior_switches), collisions=int(result.collisions),
+        lockstep_timeouts=int(result.lockstep_timeouts), wall_time=float(result.wall_time),
+        speedup=float(result.time / result.wall_time) if result.wall_time > 0 else 0.0)
+    if t_opt is not None:
+        m.t_opt = float(t_opt)
+        m.barn_score_k2 = barn_score(success, m.time, t_opt, 2.0)
+        m.barn_score_k4 = barn_score(success, m.time, t_opt, 4.0)
+    return m
