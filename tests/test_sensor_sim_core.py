@@ -65,3 +65,15 @@ def test_robot_stops_against_an_obstacle_and_counts_one_collision():
 def test_start_inside_an_obstacle_is_an_error():
     with pytest.raises(ValueError, match="overlaps"):
         Simulation(scenario(robot={"start": [4, 3, 0]}), load_config())
+
+
+def test_clearance_is_the_exact_distance_to_the_true_shapes():
+    sim = Simulation(scenario(world={"bounds": [0, 0, 10, 6], "cylinders": [{"at": [5, 3], "radius": 0.3}],
+                                     "polygons": [{"points": [[7, 1], [8, 1], [7.5, 2]]}]}), load_config())
+    w = sim.world
+    assert w.clearance((4.0, 3.0, 0.0)) == pytest.approx(1.0 - 0.3 - 0.25)
+    assert w.clearance((7.5, 0.5, 0.0)) == pytest.approx(0.5 - 0.25)      # below the triangle's base
+    assert w.clearance((1.0, 3.0, 0.0), cap=0.5) == 0.5                     # capped
+    assert w.clearance((4.0, 3.0, 0.0), moving=np.array([[4.0, 3.6, 0.2]])) == pytest.approx(0.6 - 0.2 - 0.25)
+    assert not w.in_collision((4.0, 3.0, 0.0)) and w.in_collision((4.5, 3.0, 0.0))
+    sim.close()

@@ -104,8 +104,8 @@ class Simulation:
         self.substep = 1.0 / config.sim.physics_rate
         self.movers = [MoverTrack(m) for m in scenario.moving]
         self._place_movers()
-        self.clearance = self.world.clearance(self.pose)
-        if self.clearance <= 0:
+        self.clearance = self._clearance()
+        if self.clearance <= 0 or self.world.in_collision(self.pose):
             raise ValueError(f"scenario {scenario.name}: the robot's start {self.start} overlaps an obstacle")
         self.min_clearance = self.clearance
 
@@ -127,6 +127,9 @@ class Simulation:
         """Current circles (x, y, r) of the moving obstacles."""
         return np.array([(*m.position(m.clock), m.radius) for m in self.movers], dtype=np.float64).reshape(-1, 3)
 
+    def _clearance(self) -> float:
+        return self.world.clearance(self.pose, moving=self.moving_obstacles() if self.movers else None)
+
     def _place_movers(self) -> None:
         if self.movers:
             self.world.set_moving(self.moving_obstacles()[:, :2])
@@ -138,21 +141,20 @@ class Simulation:
         self._place_movers()
         v, w = self.cmd
         candidate = integrate(self.pose, v, w, h)
-        clearance = self.world.clearance(candidate)
-        if clearance <= 0.0:
+        if self.world.contact(candidate) <= 0.0:
             # Contact: the base does not move into the obstacle (a bumper stop). Count the touch once.
             if not self.in_collision:
                 self.collisions += 1
             self.in_collision = True
             self.bumped = True
             self.velocity = (0.0, 0.0)
-            self.clearance = min(0.0, clearance)
+            self.clearance = min(0.0, self._clearance())
         else:
             self.pose = candidate
             self.velocity = (v, w)
             self.in_collision = False
             self.bumped = False
-            self.clearance = clearance
+            self.clearance = self._clearance()
         self.min_clearance = min(self.min_clearance, self.clearance)
         self.step_count += 1
 

@@ -13,12 +13,13 @@ import math
 import numpy as np
 import pybullet as pb
 
-from zenav.geometry import box_corners
+from zenav.geometry import box_corners, distance_to_boxes, distance_to_circles, distance_to_polygon
 from zenav.scenario import LaserProfile, Scenario
 
 WORLD_GROUP, ROBOT_GROUP = 1, 2
 OBSTACLE_HEIGHT = 1.0
-CYLINDER_SIDES = 32      # prism sides; a 0.3 m pillar is then within 1.5 mm of a true circle
+CIRCLE_TOLERANCE = 0.002  # m: a cylinder's prism lies at most this far outside the true circle
+CONTACT_RANGE = 0.01      # m: how far Bullet's contact query looks (it is only asked "touching or not")
 ROBOT_HEIGHT = 0.5
 
 
@@ -31,7 +32,8 @@ def _ccw(outline: np.ndarray) -> np.ndarray:
 def _mesh(boxes: np.ndarray, circles: np.ndarray,
           polygons: list[np.ndarray] = ()) -> tuple[np.ndarray, np.ndarray]:
     """Triangle mesh (vertices, indices) of extruded boxes, circle prisms and polygon prisms.
-    (Caps are fans, exact for convex outlines; rays are horizontal, so only the side walls matter.)"""
+    Only the side walls: rays are horizontal and the robot never climbs an obstacle, so caps would only
+    double the triangles every ray and contact query has to visit."""
     verts: list[np.ndarray] = []
     tris: list[np.ndarray] = []
     base = 0
@@ -45,20 +47,19 @@ def _mesh(boxes: np.ndarray, circles: np.ndarray,
         k = np.arange(n)
         k2 = (k + 1) % n
         side = np.column_stack((k, k2, n + k2, k, n + k2, n + k)).reshape(-1, 3)
-        fan = np.arange(1, n - 1)
-        bottom = np.column_stack((np.zeros(n - 2, int), fan + 1, fan))
-        top = np.column_stack((np.full(n - 2, n), n + fan, n + fan + 1))
-        tris.append(np.vstack((side, bottom, top)) + base)
+        tris.append(side + base)
         base += 2 * n
 
     for b in boxes:
         prism(_ccw(box_corners(*b)))
     for poly in polygons:
         prism(_ccw(np.asarray(poly, dtype=np.float64)))
-    a = np.linspace(0.0, 2 * math.pi, CYLINDER_SIDES, endpoint=False)
     for x, y, r in circles:
-        # Circumscribed polygon: the prism never lies inside the true circle, so no ray passes through it.
-        rc = r / math.cos(math.pi / CYLINDER_SIDES)
+        # Circumscribed polygon (never inside the true circle, so no ray passes through it), with as
+        # few sides as keep its corners within CIRCLE_TOLERANCE: 14 for a 7.5 cm BARN pole.
+        sides = max(8, math.ceil(math.pi / math.acos(r / (r + CIRCLE_TOLERANCE))))
+        a = np.linspace(0.0, 2 * math.pi, sides, endpoint=False)
+        rc = r / math.cos(math.pi / sides)
         prism(np.column_stack((x + rc * np.cos(a), y + rc * np.sin(a))))
     if not verts:
         return np.zeros((0, 3)), np.zeros((0, 3), int)
@@ -76,6 +77,7 @@ class World:
         self.boxes = np.vstack((scenario.boxes(), map_boxes))
         self.circles = scenario.circles()
         self.polygons = scenario.polygons()
+        self._box_reach = np.hypot(self.boxes[:, 2], self.boxes[:, 3]) / 2   # centre to farthest corner
         self.client = pb.connect(pb.DIRECT)
         self.static_body = -1
         vertices, indices = _mesh(self.boxes, self.circles, self.polygons)
@@ -119,18 +121,34 @@ class World:
         pb.resetBasePositionAndOrientation(self.robot_body, [x, y, ROBOT_HEIGHT / 2],
                                            pb.getQuaternionFromEuler([0, 0, yaw]), physicsClientId=self.client)
 
-    def clearance(self, pose: tuple[float, float, float], cap: float = 1.0) -> float:
-        """Distance from the robot's edge to the nearest static obstacle, capped at ``cap``;
-        negative when they overlap (penetration depth)."""
+    def contact(self, pose: tuple[float, float, float]) -> float:
+        """Bullet's verdict on contact: the least distance from the robot to an obstacle body if it is
+        under CONTACT_RANGE (negative: penetration depth), else CONTACT_RANGE."""
         self.set_robot_pose(pose)
-        best = cap
+        best = CONTACT_RANGE
         for body in ([self.static_body] if self.static_body >= 0 else []) + self.moving_bodies:
-            pts = pb.getClosestPoints(self.robot_body, body, cap, physicsClientId=self.client)
-            best = min(best, min((p[8] for p in pts), default=cap))
+            pts = pb.getClosestPoints(self.robot_body, body, CONTACT_RANGE, physicsClientId=self.client)
+            best = min(best, min((p[8] for p in pts), default=CONTACT_RANGE))
         return best
 
+    def clearance(self, pose: tuple[float, float, float], cap: float = 1.0,
+                  moving: np.ndarray | None = None) -> float:
+        """Distance from the robot's edge to the nearest obstacle's true shape (static, and the moving
+        circles given), capped at ``cap``; negative when they overlap.
+
+        Measured in numpy rather than by Bullet: a Bullet query out to 1 m returns every triangle in
+        reach (1500 in a BARN world, 3 ms); the exact distance costs about 20 us."""
+        xy = np.array([pose[:2]], dtype=np.float64)
+        reach = cap + self.robot_radius
+        near = np.hypot(self.boxes[:, 0] - xy[0, 0], self.boxes[:, 1] - xy[0, 1]) - self._box_reach < reach
+        d = min(float(distance_to_boxes(xy, self.boxes[near])[0]), float(distance_to_circles(xy, self.circles)[0]),
+                min((float(distance_to_polygon(xy, poly)[0]) for poly in self.polygons), default=np.inf))
+        if moving is not None and len(moving):
+            d = min(d, float(distance_to_circles(xy, moving)[0]))
+        return min(cap, d - self.robot_radius)
+
     def in_collision(self, pose: tuple[float, float, float]) -> bool:
-        return self.clearance(pose, cap=0.05) <= 0.0
+        return self.contact(pose) <= 0.0
 
     # -- laser --------------------------------------------------------------------------------------------
     def _unit_rays(self, profile: LaserProfile) -> np.ndarray:

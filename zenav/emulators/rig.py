@@ -97,7 +97,7 @@ class Rig:
         return compose(self.start, self.pioneer.travel)
 
     def _blocked(self, travel: tuple[float, float, float]) -> bool:
-        return self.world.clearance(compose(self.start, travel), cap=0.05) <= 0.0
+        return self.world.in_collision(compose(self.start, travel))
 
     def _sample_truth(self, now: float) -> float:
         if now >= self._next_truth:
