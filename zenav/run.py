@@ -227,7 +227,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
             if terminal is not None and terminal.goal_id == goal_id:
                 status = terminal
             if status is not None and status.goal_id == goal_id and status.state in (NavState.SUCCEEDED, NavState.FAILED):
-                result.reason = status.state.value + (f": {status.message}" if status.state == NavState.FAILED else "")
+                result.reason = status.message or status.state.value
                 result.success = status.state == NavState.SUCCEEDED
                 result.failed = not result.success
                 end_stamp[0] = status.stamp
