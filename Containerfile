@@ -42,13 +42,17 @@ ENV PATH=/opt/zenav/bin:$PATH \
     PYTHONFAULTHANDLER=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg \
+    NUMBA_CACHE_DIR=/opt/zenav/numba-cache \
     ZENOH_MODE=client \
     ZENAV_SHM=0
 COPY --from=builder /opt/zenav /opt/zenav
 COPY --from=builder /dist /dist
 RUN /opt/zenav/bin/pip install --no-deps --no-index /dist/*.whl \
     && rm -rf /dist \
-    && /opt/zenav/bin/python -c "import zenoh, pybullet, services.runtime, zenav.router; print('zenav installed')"
+    && /opt/zenav/bin/python -c "import zenoh, pybullet, services.runtime, zenav.router; print('zenav installed')" \
+    && /opt/zenav/bin/python -c "from services.behavior.modules import kernels; kernels.warm_up()" \
+    && chmod -R a+rX /opt/zenav/numba-cache
+# (the behavior service's compiled kernels are built once here, not at every container start)
 USER zenav
 WORKDIR /home/zenav
 # Each service (and zenav.router, zenav.compose_goal) handles SIGTERM itself: a flag checked every 0.1 s,

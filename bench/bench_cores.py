@@ -35,9 +35,11 @@ LASERS = {
 
 
 class ReferenceCore(BehaviorCore):
-    """The behavior core with FSTM's plain reference path adjustment (``modules/reference.py``): what the
-    fast routine is timed against; it decides the same, which this bench checks every cycle."""
+    """The behavior core with the plain reference routines (``modules/reference.py``: FSTM's histogram,
+    gaps and path adjustment, GTM's blocking check, in numpy): what the compiled routines
+    (``modules/kernels.py``) are timed against; it decides the same, which this bench checks every cycle."""
     free_space_tracking = staticmethod(reference.free_space_tracking)
+    goal_tracking = staticmethod(reference.goal_tracking)
 
 
 def measure(sc, angles, cycles, noise, seed):

@@ -9,7 +9,7 @@ from schemas import Module, NavState
 from services.behavior import BehaviorCore
 from services.behavior.modules.cfm import contour_following
 from services.behavior.modules.common import clearances, polyline_distance
-from services.behavior.modules import fstm, reference
+from services.behavior.modules import fstm, gtm, kernels, reference
 from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
 from services.runtime import load_config
@@ -134,9 +134,9 @@ def random_clutter(rng):
 
 
 def test_fast_fstm_routines_return_exactly_what_the_plain_reference_does():
-    """fstm.adjust_path / distance_histogram are the reference's procedures rewritten for speed: on random
-    clutter, every candidate gap gets the same path (bit for bit), bends and verdict, and the histogram
-    the same bins and points."""
+    """fstm.adjust_path / distance_histogram / find_gaps are the reference's procedures compiled for speed:
+    on random clutter, every candidate gap gets the same path (bit for bit), bends and verdict, the
+    histogram the same bins and points, and the gaps the same positions."""
     rng = np.random.default_rng(11)
     bent = rejected = 0
     for _ in range(60):
@@ -144,7 +144,10 @@ def test_fast_fstm_routines_return_exactly_what_the_plain_reference_does():
         fast_hist, plain_hist = fstm.distance_histogram(pts, B), reference.distance_histogram(pts, B)
         for name in ("points", "bearing", "rng", "bins"):
             assert np.array_equal(getattr(fast_hist, name), getattr(plain_hist, name))
-        gaps, _ = fstm.find_gaps(fast_hist, rng.uniform(-1.0, 1.0), B, ROBOT)
+        theta_goal = rng.uniform(-1.0, 1.0)
+        gaps, clusters = fstm.find_gaps(fast_hist, theta_goal, B, ROBOT)
+        plain_gaps, plain_clusters = reference.find_gaps(plain_hist, theta_goal, B, ROBOT)
+        assert np.array_equal(gaps, plain_gaps) and clusters == plain_clusters
         for gap in gaps:
             fast = fstm.adjust_path(gap[:2], pts, ROBOT, B)
             plain = reference.adjust_path(gap[:2], pts, ROBOT, B)
@@ -155,6 +158,32 @@ def test_fast_fstm_routines_return_exactly_what_the_plain_reference_does():
                 bent += fast[1] > 0
             rejected += fast[0] is None
     assert bent >= 50 and rejected >= 20                           # both outcomes were exercised
+
+
+def test_gtm_blocking_check_decides_exactly_what_the_plain_reference_does():
+    """GTM's compiled blocking check against the plain numpy one: same blocked verdict and distance on
+    random clutter around a bent plan, whichever way the robot faces."""
+    rng = np.random.default_rng(5)
+    plan = np.array([[0.0, 0.0], [1.0, 0.2], [1.8, -0.5], [3.0, 0.0]])
+    blocked = clear = 0
+    for _ in range(80):
+        pts = random_clutter(rng) - (rng.uniform(0.0, 1.5), 0.0)
+        pose = (rng.uniform(-0.2, 0.5), rng.uniform(-0.3, 0.3), rng.uniform(-0.6, 0.6))
+        fast = gtm.goal_tracking(gtm.PlanTracker(plan), pose, pts, B, ROBOT)
+        plain = reference.goal_tracking(gtm.PlanTracker(plan), pose, pts, B, ROBOT)
+        assert (fast.blocked, fast.blocked_at) == (plain.blocked, plain.blocked_at)
+        assert np.array_equal(fast.target, plain.target) and fast.goal_direction == plain.goal_direction
+        blocked += fast.blocked
+        clear += not fast.blocked
+    assert blocked >= 10 and clear >= 10                            # both outcomes were exercised
+
+
+def test_compiled_hypot_is_pythons():
+    """kernels.py_hypot stands for math.hypot inside the compiled path adjustment, bit for bit."""
+    rng = np.random.default_rng(3)
+    for scale in (1e-3, 0.3, 3.0, 50.0):
+        for x, y in rng.normal(0.0, scale, (5000, 2)).tolist():
+            assert kernels.py_hypot(x, y) == math.hypot(x, y)
 
 
 # --- CFM ----------------------------------------------------------------------------------------------

@@ -38,8 +38,9 @@ import numpy as np
 from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
+from .modules import kernels
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import STOP, Command, drive_to, front_distance, wrap
+from .modules.common import STOP, Command, drive_to, wrap
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -82,6 +83,7 @@ class BehaviorCore:
         self.robot = cfg.robot
         self.replanner = replanner
         self.front_horizon = max(self.b.gap_range, self.b.front_trigger, self.b.slow_distance)
+        kernels.warm_up()          # compile (or load) the numba kernels now, not in the first cycle
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
@@ -129,10 +131,11 @@ class BehaviorCore:
     # --- the cycle -------------------------------------------------------------------------------------
     def step(self, stamp: float, pose: tuple[float, float, float], points: np.ndarray) -> Decision:
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        pts = pts[np.isfinite(pts).all(axis=1)]
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        pts = kernels.finite_rows(pts if pts.flags.writeable else pts.copy())   # a new C array, finite rows
         previous = self.module
-        front = front_distance(pts, self.robot, self.b.front_width, self.front_horizon)
+        half = self.b.front_width / 2.0            # common.front_distance, compiled
+        front = float(kernels.front_distance(pts, half, max(0.0, self.robot.radius - half), float(self.front_horizon)))
 
         if self.goal is None:
             self.module = Module.IDLE

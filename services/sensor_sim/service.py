@@ -103,6 +103,9 @@ class SensorSimService:
             self.running = True
             self.node.log.info("started at t=%.2f", self.sim.time)
             if self.lockstep and self.awaiting_seq is None:
+                # The state at t = 0 once more: a service that subscribed after the last paused
+                # republish would otherwise hold scan 0 waiting for a pose and stall lockstep.
+                self.publish_state()
                 self.publish_scan()
         elif ctl.command == "pause" and self.running:
             self.running = False

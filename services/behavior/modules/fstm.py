@@ -39,7 +39,8 @@ import numpy as np
 
 from services.runtime.config import BehaviorConfig, RobotConfig
 
-from .common import EPS, clearances, polyline_distance
+from . import kernels
+from .common import EPS, clearances
 
 _TWO_PI = 2.0 * math.pi
 SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
@@ -79,22 +80,8 @@ def distance_histogram(points: np.ndarray, cfg: BehaviorConfig, point_radius: fl
     p, r = points[sel], r[sel]
     b = np.arctan2(p[:, 1], p[:, 0])
     n = cfg.histogram_bins
-    width = _TWO_PI / n
     half = np.arcsin(np.minimum(1.0, point_radius / np.maximum(r, point_radius)))
-    lo = np.floor((b - half + math.pi) / width).astype(np.int64)
-    count = np.minimum(np.floor((b + half + math.pi) / width).astype(np.int64) - lo + 1, n)
-    owner = np.repeat(np.arange(len(p)), count)
-    start = np.repeat(np.cumsum(count) - count, count)
-    bins = np.mod(np.repeat(lo, count) + np.arange(len(owner)) - start, n)
-    # nearest per bin: the lowest rank by range (ties: the earlier point) among the bin's entries; an
-    # unbuffered minimum over the entries, cheaper than sorting them by (bin, range)
-    by_range = np.argsort(r, kind="stable")
-    rank = np.empty(len(p), np.intp)
-    rank[by_range] = np.arange(len(p))
-    nearest = np.full(n, len(p), np.intp)
-    np.minimum.at(nearest, bins, rank[owner])
-    occupied = (nearest < len(p)).nonzero()[0]
-    keep = by_range[nearest[occupied]]
+    occupied, keep = kernels.histogram_bins(b, half, r, int(n))
     return Histogram(points=p[keep], bearing=b[keep], rng=r[keep], bins=occupied)
 
 
@@ -105,41 +92,16 @@ def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: Ro
     if m == 0:
         return np.empty((0, 3)), 0
     preferred, _ = clearances(cfg, robot)
-    nxt = np.arange(1, m + 1)                                      # the next occupied bin, CCW
-    nxt[-1] = 0
-    chord = np.hypot(*(hist.points[nxt] - hist.points).T)
-    free_bins = np.mod(hist.bins[nxt] - hist.bins, cfg.histogram_bins)
-    free_bins[free_bins == 0] = cfg.histogram_bins                 # a single occupied bin: all around
-    open_side = free_bins * (_TWO_PI / cfg.histogram_bins) >= math.pi
-    span = np.mod(hist.bearing[nxt] - hist.bearing, _TWO_PI)       # from p's bearing to q's, CCW
-    span = np.where(open_side & (span < math.pi / 2), span + _TWO_PI, span)
-    breaks = np.flatnonzero((chord >= cfg.cluster_distance) | open_side)
-    out: list[tuple[float, float]] = []
-    for i in breaks:
-        p, q = hist.points[i], hist.points[nxt[i]]
-        if not open_side[i] and chord[i] <= cfg.wide_gap:
-            out.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
-            continue
-        rp, rq = hist.rng[i], hist.rng[nxt[i]]
-        side = preferred + cfg.min_margin               # slack, so the straight line to it is clear
-        lo = math.asin(min(1.0, side / rp))
-        hi = span[i] - math.asin(min(1.0, side / rq))
-        if hi <= lo:                                   # too little room inside the edges: its middle
-            if not open_side[i]:
-                out.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
-            continue
-        b0 = hist.bearing[i]
-        sides = [(b0 + lo, rp), (b0 + hi, rq)]
-        g = math.fmod(theta_goal - b0 + _TWO_PI * 2, _TWO_PI)
-        if lo < g < hi:
-            sides.append((theta_goal, min(rp, rq)))
-        out.extend((r * math.cos(a), r * math.sin(a)) for a, r in sides)
-    if not out:
-        return np.empty((0, 3)), max(1, len(breaks))
-    xy = np.asarray(out)
+    pts = hist.points
+    xy, breaks = kernels.gap_positions(
+        np.ascontiguousarray(pts[:, 0], dtype=np.float64), np.ascontiguousarray(pts[:, 1], dtype=np.float64),
+        hist.bearing, hist.rng, hist.bins, int(cfg.histogram_bins), float(theta_goal),
+        float(cfg.cluster_distance), float(cfg.wide_gap), float(preferred + cfg.min_margin))
+    if len(xy) == 0:
+        return np.empty((0, 3)), max(1, breaks)
     theta = np.arctan2(xy[:, 1], xy[:, 0])
     front = np.abs(theta) <= math.pi / 2 + EPS
-    return np.column_stack((xy[front], theta[front])), max(1, len(breaks))
+    return np.column_stack((xy[front], theta[front])), max(1, breaks)
 
 
 def gap_costs(theta: np.ndarray, theta_goal: float, theta_prev: float | None, cfg: BehaviorConfig) -> np.ndarray:
@@ -154,9 +116,8 @@ def wrap_arr(a: np.ndarray) -> np.ndarray:
 
 
 class PointSet:
-    """The local-map points of one cycle, in the layout the candidates' checks want: x and y as
-    contiguous float64 arrays (whole-array arithmetic on them is several times cheaper than on the N x 2
-    array's strided columns) and the range of each point, computed once and shared by every candidate."""
+    """The local-map points of one cycle, in the layout the compiled kernels take: x and y as contiguous
+    float64 arrays and the range of each point, computed once and shared by every candidate."""
 
     def __init__(self, points: np.ndarray):
         self.xy = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -168,28 +129,13 @@ class PointSet:
         return len(self.x)
 
 
-def _segment_distance(x: np.ndarray, y: np.ndarray, ax: float, ay: float, bx: float, by: float) -> np.ndarray:
-    """Distance from the points (x, y) to the segment a-b (scalars, so numpy sees one array per step)."""
-    abx, aby = bx - ax, by - ay
-    l2 = abx * abx + aby * aby
-    rx, ry = x - ax, y - ay
-    if l2 <= EPS * EPS:
-        return np.hypot(rx, ry)
-    t = (rx * abx + ry * aby) / l2
-    np.clip(t, 0.0, 1.0, out=t)
-    return np.hypot(rx - t * abx, ry - t * aby)
-
-
-def _halves_distance(x: np.ndarray, y: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Distance (2 x N) from the points to two segments at once, ``ends`` = (ax, ay, bx, by) x 2 as
-    columns: the arithmetic of :func:`_segment_distance`, row by row, in half the numpy calls. Neither
-    segment is degenerate (a bend is never placed on a vertex)."""
-    ax, ay = ends[0][:, None], ends[1][:, None]
-    abx, aby = ends[2][:, None] - ax, ends[3][:, None] - ay
-    rx, ry = x - ax, y - ay
-    t = (rx * abx + ry * aby) / (abx * abx + aby * aby)
-    np.clip(t, 0.0, 1.0, out=t)
-    return np.hypot(rx - t * abx, ry - t * aby)
+_FAILURES = {
+    kernels.GOAL_INSIDE: lambda info, n: "gap position inside the clearance of a point",
+    kernels.PASSAGE: lambda info, n: f"passage {info[0]:.2f} m wide at ({info[1]:.2f}, {info[2]:.2f})",
+    kernels.CANNOT_CLEAR: lambda info, n: f"cannot clear ({info[1]:.2f}, {info[2]:.2f})",
+    kernels.NO_PATH: lambda info, n: f"no clear path after {n} bends",
+    kernels.LEFT_REGION: lambda info, n: "the bent path leaves the region checked",
+}
 
 
 def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotConfig, cfg: BehaviorConfig
@@ -197,151 +143,17 @@ def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotCon
     """Fig. 4e-f: bend the line robot -> ``goal`` around P_col / P_count until every point is clear.
     Returns (path or None, bends, why it failed).
 
-    This runs up to ``adjust_iterations`` bends for every candidate tried, each a handful of whole-array
-    steps over the points near the line, so it is written for the cost of numpy calls (about a
-    microsecond each, whatever the array size here): the path is kept as Python lists of vertices, the
-    per-segment geometry in Python floats, a segment is named by the vertex it starts at (a bend then
-    renames no other segment), and the points as separate x / y arrays. ``reference.adjust_path`` is
-    the same procedure written plainly; the tests check that both return the same path."""
+    This runs up to ``adjust_iterations`` bends for every candidate tried; the procedure is
+    ``reference.adjust_path``'s, compiled (``kernels.adjust_path``: loops over the points, no numpy
+    call per step); the tests check that both return the same path, bit for bit."""
     pset = points if isinstance(points, PointSet) else PointSet(points)
     preferred, minimum = clearances(cfg, robot)
-    gx, gy = float(goal[0]), float(goal[1])
-    # Only points near the straight line can matter: bends stay within a few clearances of it (the
-    # result is checked against all points at the end).
-    corridor = 2.0 * preferred + robot.diameter
-    line_d = _segment_distance(pset.x, pset.y, 0.0, 0.0, gx, gy)
-    inside = (line_d <= corridor).nonzero()[0]
-    if len(inside) == 0:
-        return np.array([[0.0, 0.0], [gx, gy]]), 0, ""
-    x, y, d, r = pset.x[inside], pset.y[inside], line_d[inside], pset.r[inside]
-    # A point already nearer than the clearance can only be asked to come no nearer. And where the robot
-    # already stands closer than the preferred clearance to something (in a passage), the requirement
-    # ramps from the clearance it has now up to the preferred one a robot diameter farther out: no path
-    # out of a passage could clear its walls by more right away.
-    need = np.minimum(preferred, r - 1e-3)
-    now = float(r.min())
-    if now < preferred:
-        ramp = now - 1e-3 + (r - now) * (preferred - now) / robot.diameter
-        need = np.minimum(need, np.maximum(ramp, min(minimum, now - 1e-3)))
-    floor = np.minimum(minimum, need)
-    to_goal = np.hypot(x - gx, y - gy)
-    if (to_goal < floor - 1e-9).any():
-        return None, 0, "gap position inside the clearance of a point"
-    # G of a narrow gap is the centre of a passage: the points around it are held to what it has
-    _hold_around(need, floor, to_goal, preferred)
-
-    # the path: vertex coordinates (append-only) and, per vertex, the next one along the path (-1 at G);
-    # segment s runs from vertex s to vertex following[s]
-    vx, vy, following = [0.0, gx], [0.0, gy], [1, -1]
-    seg = np.zeros(len(x), np.intp)                 # each point's nearest segment
-    xs, ys = x.tolist(), y.tolist()                 # scalar access without numpy's per-item cost
-    band_far, own_obstacle2 = 2.0 * preferred, cfg.cluster_distance ** 2
-    for bends in range(cfg.adjust_iterations + 1):
-        short = need - d
-        k = int(short.argmax())
-        if short[k] <= SLACK:
-            return _verified(_path_array(vx, vy, following), pset, bends, minimum)
-        if bends == cfg.adjust_iterations:
-            break
-        s = int(seg[k])
-        ax, ay, bx, by = vx[s], vy[s], vx[following[s]], vy[following[s]]
-        ux, uy = bx - ax, by - ay
-        length = math.hypot(ux, uy)
-        ux, uy = (ux / length, uy / length) if length > EPS else (1.0, 0.0)
-        nx, ny = -uy, ux                                     # left of the segment
-        # P_col is the point closest to the path (the worst violation); the bend moves away from it,
-        # across the path. If the path runs *through* an obstacle (violators on both sides that are
-        # nearer each other than cluster_distance), it instead goes round on the side needing the
-        # smaller shift, and P_col is the violator it passes closest to there.
-        on_seg = ((short > 0.0) & (seg == s)).nonzero()[0]
-        offset = (x[on_seg] - ax) * nx + (y[on_seg] - ay) * ny
-        mine = (xs[k] - ax) * nx + (ys[k] - ay) * ny
-        if mine >= 0.0:
-            other, cx, cy = on_seg[offset < 0.0], -nx, -ny           # P_col on the left: bend right
-        else:
-            other, cx, cy = on_seg[offset > 0.0], nx, ny
-        if len(other) and ((x[other] - xs[k]) ** 2 + (y[other] - ys[k]) ** 2 < own_obstacle2).any():
-            left, right = offset + need[on_seg], -offset + need[on_seg]
-            if left.max() <= right.max():
-                cx, cy, k = nx, ny, int(on_seg[left.argmax()])
-            else:
-                cx, cy, k = -nx, -ny, int(on_seg[right.argmax()])
-        colx, coly = xs[k], ys[k]
-        # P_count: the nearest point across the path from P_col, on the perpendicular through it (within
-        # the robot's half width of it), not part of P_col's own obstacle (nearer than cluster_distance)
-        rx, ry = x - colx, y - coly
-        over = rx * cx + ry * cy
-        band = ((over > 0.0) & (np.abs(rx * ux + ry * uy) <= robot.radius) & (over <= band_far)
-                & (rx * rx + ry * ry >= own_obstacle2))
-        in_band = band.nonzero()[0]
-        if len(in_band):
-            j = int(in_band[over[in_band].argmin()])
-            half = 0.5 * math.hypot(xs[j] - colx, ys[j] - coly)
-            if half < floor[k] - 1e-9 or half < floor[j] - 1e-9:
-                return None, bends, f"passage {2 * half:.2f} m wide at ({colx:.2f}, {coly:.2f})"
-            wx, wy = (colx + xs[j]) / 2.0, (coly + ys[j]) / 2.0
-            if half < preferred + SLACK:
-                # a narrow passage: its centre is the best there is; every point around it is held to
-                # the clearance the centre has (at least the minimum)
-                _hold_around(need, floor, np.hypot(x - wx, y - wy), preferred)
-        else:
-            # P_count virtual, two preferred clearances across: the bend clears P_col by the preferred
-            # clearance, and every other violator within a robot diameter of it along the path too
-            ox, oy = x[on_seg], y[on_seg]
-            window = np.abs((ox - colx) * ux + (oy - coly) * uy) <= robot.diameter
-            shift = float(((ox[window] - ax) * cx + (oy[window] - ay) * cy + need[on_seg[window]]).max()) + SLACK
-            along = (colx - ax) * ux + (coly - ay) * uy
-            out = max(shift, (colx - ax) * cx + (coly - ay) * cy + preferred)
-            wx, wy = ax + ux * along + cx * out, ay + uy * along + cy * out
-        if np.hypot((ax - wx, bx - wx), (ay - wy, by - wy)).min() < 1e-3:
-            # the bend is already there: no bending helps this point any more
-            if d[k] < floor[k] - SLACK:
-                return None, bends, f"cannot clear ({colx:.2f}, {coly:.2f})"
-            need[k] = min(need[k], d[k])
-            continue
-        # split segment s at the new vertex w: s now ends at w, and w's segment runs on to b
-        w = len(vx)
-        vx.append(wx)
-        vy.append(wy)
-        following.append(following[s])
-        following[s] = w
-        # only segment s changed: its points take the nearer half, every other point the new halves if
-        # they are nearer than its own segment
-        halves = _halves_distance(x, y, np.array([[ax, wx], [ay, wy], [wx, bx], [wy, by]]))
-        best = halves.min(axis=0)
-        renew = (seg == s) | (best < d)
-        d = np.where(renew, best, d)
-        seg = np.where(renew, np.where(halves[0] <= halves[1], s, w), seg)
-    return None, cfg.adjust_iterations, f"no clear path after {cfg.adjust_iterations} bends"
-
-
-def _hold_around(need: np.ndarray, floor: np.ndarray, dist: np.ndarray, preferred: float) -> None:
-    """The points within the preferred clearance of a passage centre are held to the clearance the
-    centre has (at least their floor), in place."""
-    around = dist < preferred
-    if around.any():
-        need[around] = np.minimum(need[around], np.maximum(floor[around], dist[around] - SLACK))
-
-
-def _path_array(vx: list[float], vy: list[float], following: list[int]) -> np.ndarray:
-    order, v = [], 0
-    while v >= 0:
-        order.append(v)
-        v = following[v]
-    return np.array([vx, vy]).T[order]
-
-
-def _verified(path: np.ndarray, pset: PointSet, bends: int, minimum: float
-              ) -> tuple[np.ndarray | None, int, str]:
-    """The final check against every point (the loop only looked near the straight line). Only points
-    within the minimum clearance of the path's bounding box can fail it."""
-    lo, hi = path.min(axis=0) - minimum, path.max(axis=0) + minimum
-    near = ((pset.x > lo[0]) & (pset.x < hi[0]) & (pset.y > lo[1]) & (pset.y < hi[1])).nonzero()[0]
-    if len(near):
-        d, _ = polyline_distance(pset.xy[near], path)
-        if (d < np.minimum(minimum, pset.r[near] - 1e-3) - SLACK).any():
-            return None, bends, "the bent path leaves the region checked"
-    return path, bends, ""
+    status, bends, path, info = kernels.adjust_path(
+        float(goal[0]), float(goal[1]), pset.x, pset.y, pset.r, float(preferred), float(minimum),
+        float(robot.radius), float(robot.diameter), float(cfg.cluster_distance), int(cfg.adjust_iterations))
+    if status == kernels.OK:
+        return path, bends, ""
+    return None, bends, _FAILURES[status](info, cfg.adjust_iterations)
 
 
 def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float | None,

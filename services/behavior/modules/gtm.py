@@ -17,6 +17,7 @@ import numpy as np
 
 from services.runtime.config import BehaviorConfig, RobotConfig
 
+from . import kernels
 from .common import EPS, clearances, polyline_distance, to_base
 
 #: how far along the path (m) the progress search looks beyond the last projection, and before it
@@ -39,9 +40,10 @@ class PlanTracker:
         self.length = float(self.s[-1])
         self.progress: float | None = None                          # arc length of the last projection
 
-    def project(self, xy: tuple[float, float]) -> tuple[float, float]:
+    def project(self, xy: tuple[float, float], compiled: bool = False) -> tuple[float, float]:
         """(arc length, distance) of the robot's projection on the path, searched near the last one;
-        updates the progress."""
+        updates the progress. ``compiled``: the same search by ``kernels.project_on`` (for callers
+        that ran ``kernels.warm_up()``, as ``BehaviorCore`` does)."""
         if len(self.xy) == 1:
             return 0.0, float(math.hypot(xy[0] - self.xy[0, 0], xy[1] - self.xy[0, 1]))
         if self.progress is None:                                   # first time: the whole path
@@ -49,6 +51,11 @@ class PlanTracker:
         else:
             lo = max(0, int(np.searchsorted(self.s, self.progress - SEARCH_BACK)) - 1)
             hi = min(len(self.xy) - 1, int(np.searchsorted(self.s, self.progress + SEARCH_AHEAD)) + 1)
+        if compiled:
+            k, tk, l2k, dk = kernels.project_on(self.xy, lo, hi, float(xy[0]), float(xy[1]))
+            s = float(self.s[lo + k] + tk * math.sqrt(l2k))
+            self.progress = s if self.progress is None else max(self.progress, s)
+            return s, float(dk)
         a, b = self.xy[lo:hi], self.xy[lo + 1:hi + 1]
         ab = b - a
         l2 = np.maximum((ab * ab).sum(axis=1), EPS * EPS)
@@ -101,27 +108,36 @@ def _point_to_base(xy: np.ndarray, pose: tuple[float, float, float]) -> np.ndarr
     return np.array([c * dx + s * dy, -s * dx + c * dy])
 
 
+def _c_array(points: np.ndarray) -> np.ndarray:
+    """The points as the compiled kernels take them (C-contiguous, writable float64; a no-op for the
+    core's own arrays), so numba never meets a new argument type in a cycle."""
+    out = np.ascontiguousarray(points, dtype=np.float64)
+    return out if out.flags.writeable else out.copy()
+
+
 def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
                   cfg: BehaviorConfig, robot: RobotConfig) -> GtmResult:
-    s, offset = tracker.project((pose[0], pose[1]))
+    s, offset = tracker.project((pose[0], pose[1]), compiled=True)
     far = min(s + cfg.front_trigger, tracker.length)
     ahead = min(s + cfg.lookahead, tracker.length)
     target = _point_to_base(tracker.point_at(ahead), pose)
     far_pt = _point_to_base(tracker.point_at(far), pose)
-    rest = to_base(tracker.between(ahead, far), pose) if far > ahead + EPS else np.empty((0, 2))
-    check = np.vstack(([0.0, 0.0], target, rest))
+    # the robot, the chord to the lookahead point, then the path on to front_trigger: the rows of
+    # vstack(([0, 0], target, to_base(tracker.between(ahead, far)))), whose first and last rows are
+    # target and far_pt again (the same arithmetic), built without recomputing them
+    rows = [(0.0, 0.0), target]
+    if far > ahead + EPS:
+        rows.append(target)
+        inner = tracker.xy[(tracker.s > ahead) & (tracker.s < far)]
+        if len(inner):
+            rows.extend(to_base(inner, pose))
+        rows.append(far_pt)
+    check = np.array(rows)
     _, minimum = clearances(cfg, robot)
-    blocked_at = math.inf
-    if len(points):
-        # only points within the minimum clearance of the check path's bounding box can block it
-        lo, hi = check.min(axis=0) - minimum, check.max(axis=0) + minimum
-        x, y = points[:, 0], points[:, 1]
-        near = points[(x > lo[0]) & (x < hi[0]) & (y > lo[1]) & (y < hi[1])]
-        near = near[np.hypot(near[:, 0], near[:, 1]) <= cfg.front_trigger + minimum]
-        if len(near):
-            bad = path_violations(near, check, minimum)
-            if bad.any():
-                blocked_at = float(np.hypot(near[bad, 0], near[bad, 1]).min())
+    # the nearest point closer than the minimum clearance to the check path (path_violations), among
+    # those within front_trigger (+ the clearance) of the robot; compiled (kernels.blocked_at)
+    blocked_at = kernels.blocked_at(_c_array(points), check, float(minimum), float(cfg.front_trigger)) \
+        if len(points) else math.inf
     return GtmResult(target=target, goal_direction=math.atan2(far_pt[1], far_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
                      distance_left=tracker.length - s + offset)

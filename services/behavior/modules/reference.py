@@ -1,6 +1,8 @@
-"""FSTM's distance histogram (Fig. 3) and path adjustment (Fig. 4e-f) written plainly: the statement of
-the procedures that ``fstm.distance_histogram`` and ``fstm.adjust_path`` implement for speed. The tests check on random clutter that both return the same
-path, and ``bench/bench_cores.py`` times the behavior core with this one beside the fast one.
+"""FSTM's distance histogram (Fig. 3), gaps (Fig. 4d) and path adjustment (Fig. 4e-f) written plainly:
+the statement of the procedures that ``fstm.distance_histogram``, ``fstm.find_gaps``, ``fstm.adjust_path``
+and GTM's blocking check implement for speed (compiled in ``kernels``). The tests check on random clutter
+that both return the same histogram, gaps and paths, and ``bench/bench_cores.py`` times the behavior
+core with this one beside the fast one.
 
 Both compute every dot product as ``x0 * y0 + x1 * y1`` (:func:`_dot`), not with ``@``: numpy hands
 ``@`` to BLAS, whose kernels fuse multiply-adds, so the two routines' arithmetic would differ in the
@@ -16,8 +18,9 @@ import numpy as np
 
 from services.runtime.config import BehaviorConfig, RobotConfig
 
-from .common import EPS, clearances, polyline_distance
-from .fstm import _TWO_PI, SLACK, FstmResult, Histogram, find_gaps, gap_costs
+from .common import EPS, clearances, polyline_distance, to_base
+from .fstm import _TWO_PI, SLACK, FstmResult, Histogram, gap_costs
+from .gtm import GtmResult, PlanTracker, _point_to_base, path_violations
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -45,6 +48,50 @@ def distance_histogram(points: np.ndarray, cfg: BehaviorConfig, point_radius: fl
     occupied, first = np.unique(bins[order], return_index=True)
     keep = owner[order[first]]
     return Histogram(points=p[keep], bearing=b[keep], rng=r[keep], bins=occupied)
+
+
+def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: RobotConfig
+              ) -> tuple[np.ndarray, int]:
+    """Candidate gap positions (x, y, theta) in front of the robot, and the number of clusters."""
+    m = len(hist.points)
+    if m == 0:
+        return np.empty((0, 3)), 0
+    preferred, _ = clearances(cfg, robot)
+    nxt = np.arange(1, m + 1)                                      # the next occupied bin, CCW
+    nxt[-1] = 0
+    chord = np.hypot(*(hist.points[nxt] - hist.points).T)
+    free_bins = np.mod(hist.bins[nxt] - hist.bins, cfg.histogram_bins)
+    free_bins[free_bins == 0] = cfg.histogram_bins                 # a single occupied bin: all around
+    open_side = free_bins * (_TWO_PI / cfg.histogram_bins) >= math.pi
+    span = np.mod(hist.bearing[nxt] - hist.bearing, _TWO_PI)       # from p's bearing to q's, CCW
+    span = np.where(open_side & (span < math.pi / 2), span + _TWO_PI, span)
+    breaks = np.flatnonzero((chord >= cfg.cluster_distance) | open_side)
+    out: list[tuple[float, float]] = []
+    for i in breaks:
+        p, q = hist.points[i], hist.points[nxt[i]]
+        if not open_side[i] and chord[i] <= cfg.wide_gap:
+            out.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
+            continue
+        rp, rq = hist.rng[i], hist.rng[nxt[i]]
+        side = preferred + cfg.min_margin               # slack, so the straight line to it is clear
+        lo = math.asin(min(1.0, side / rp))
+        hi = span[i] - math.asin(min(1.0, side / rq))
+        if hi <= lo:                                   # too little room inside the edges: its middle
+            if not open_side[i]:
+                out.append(((p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0))
+            continue
+        b0 = hist.bearing[i]
+        sides = [(b0 + lo, rp), (b0 + hi, rq)]
+        g = math.fmod(theta_goal - b0 + _TWO_PI * 2, _TWO_PI)
+        if lo < g < hi:
+            sides.append((theta_goal, min(rp, rq)))
+        out.extend((r * math.cos(a), r * math.sin(a)) for a, r in sides)
+    if not out:
+        return np.empty((0, 3)), max(1, len(breaks))
+    xy = np.asarray(out)
+    theta = np.arctan2(xy[:, 1], xy[:, 0])
+    front = np.abs(theta) <= math.pi / 2 + EPS
+    return np.column_stack((xy[front], theta[front])), max(1, len(breaks))
 
 
 def adjust_path(goal: np.ndarray, points: np.ndarray, robot: RobotConfig, cfg: BehaviorConfig
@@ -191,3 +238,31 @@ def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float
         result.subgoal = path[1:][far][0] if far.any() else path[-1]
         break
     return result
+
+
+def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
+                  cfg: BehaviorConfig, robot: RobotConfig) -> GtmResult:
+    """GTM (``gtm.goal_tracking``) with the blocking check written plainly in numpy: the points near the
+    check path and within front_trigger that :func:`gtm.path_violations` flags."""
+    s, offset = tracker.project((pose[0], pose[1]))
+    far = min(s + cfg.front_trigger, tracker.length)
+    ahead = min(s + cfg.lookahead, tracker.length)
+    target = _point_to_base(tracker.point_at(ahead), pose)
+    far_pt = _point_to_base(tracker.point_at(far), pose)
+    rest = to_base(tracker.between(ahead, far), pose) if far > ahead + EPS else np.empty((0, 2))
+    check = np.vstack(([0.0, 0.0], target, rest))
+    _, minimum = clearances(cfg, robot)
+    blocked_at = math.inf
+    if len(points):
+        # only points within the minimum clearance of the check path's bounding box can block it
+        lo, hi = check.min(axis=0) - minimum, check.max(axis=0) + minimum
+        x, y = points[:, 0], points[:, 1]
+        near = points[(x > lo[0]) & (x < hi[0]) & (y > lo[1]) & (y < hi[1])]
+        near = near[np.hypot(near[:, 0], near[:, 1]) <= cfg.front_trigger + minimum]
+        if len(near):
+            bad = path_violations(near, check, minimum)
+            if bad.any():
+                blocked_at = float(np.hypot(near[bad, 0], near[bad, 1]).min())
+    return GtmResult(target=target, goal_direction=math.atan2(far_pt[1], far_pt[0]), check_path=check,
+                     blocked=blocked_at < math.inf, blocked_at=blocked_at,
+                     distance_left=tracker.length - s + offset)

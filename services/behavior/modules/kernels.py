@@ -1,0 +1,499 @@
+"""The loops of a behavior cycle, compiled with numba: FSTM's path adjustment (Fig. 4e-f) with its final
+check, the histogram's binning (Fig. 3), the gaps (Fig. 4d), GTM's projection on the path and blocking
+check, the front distance and the filter of non-finite points. Each is the procedure of the numpy
+routine it replaces (``reference`` keeps the plain ones), in loops over the points instead of numpy calls.
+
+Why compiled: a decision tries up to a few candidates of up to ``adjust_iterations`` bends each, and
+every bend written in numpy is some 50 calls of about a microsecond whatever the array size; with the
+histogram, the gaps and GTM's check, plain numpy stays above the 0.5 ms budget per cycle on the bench
+(``bench/bench_cores.py``) even before the first bend.
+
+Bit for bit: the arithmetic is written operation for operation as in the numpy routines, and numba
+does not fuse multiply-adds unless asked (no ``fastmath``). Two functions need care:
+
+* ``math.hypot`` in Python (CPython's own correctly rounded algorithm) and ``np.hypot`` (the C
+  library's) differ in the last bit now and then. numba's ``math.hypot`` is the C library's, so it
+  stands for ``np.hypot``; :func:`py_hypot` reimplements CPython's two-argument algorithm (scaling to
+  [0.5, 1), Dekker products, a compensated sum and one differential correction), and the tests check
+  it against ``math.hypot`` on random inputs.
+* numpy's ``arctan2`` / ``arcsin`` use SIMD kernels whose last bit differs from the C library's, so
+  the bearings are computed by numpy before the compiled binning.
+
+Every function is compiled with ``cache=True`` (the machine code is kept in ``__pycache__``) and
+:func:`warm_up` runs each once on small inputs of the types the cycle uses, so ``BehaviorCore``
+pays the compile (or cache load) when it is constructed, never in a cycle.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+EPS = 1e-6
+SLACK = 0.002
+
+#: adjust_path outcomes (``status`` of :func:`adjust_path`)
+OK, GOAL_INSIDE, PASSAGE, CANNOT_CLEAR, NO_PATH, LEFT_REGION = 0, 1, 2, 3, 4, 5
+
+_VELTKAMP = 134217729.0          # 2**27 + 1: splits a double into two halves whose products are exact
+
+
+@njit(cache=True, inline="always")
+def _split(x):
+    t = x * _VELTKAMP
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@njit(cache=True, inline="always")
+def _exact_product(x, y):
+    """x * y as hi + lo, exactly (Dekker)."""
+    xh, xl = _split(x)
+    yh, yl = _split(y)
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@njit(cache=True)
+def py_hypot(x, y):
+    """CPython's ``math.hypot(x, y)`` (3.10+), for finite x, y (a test checks it against this Python's)."""
+    ax, ay = abs(x), abs(y)
+    big = ax if ax > ay else ay
+    if big == 0.0:
+        return big
+    _, e = math.frexp(big)
+    if e < -1021:                                  # subnormal range: never met by map coordinates
+        return math.hypot(x, y)
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (ax, ay):
+        v = v * scale
+        hi, lo = _exact_product(v, v)
+        s = csum + hi
+        frac1 += lo
+        frac2 += hi - (s - csum)
+        csum = s
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _exact_product(-h, h)
+    s = csum + hi
+    frac1 += lo
+    frac2 += hi - (s - csum)
+    csum = s
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale
+
+
+@njit(cache=True)
+def histogram_bins(b, half, r, n):
+    """The nearest point (lowest range, ties: the earlier point) of each of ``n`` bearing bins, each
+    point covering the bins of [b - half, b + half]; returns (occupied bins increasing, their points)."""
+    width = 2.0 * math.pi / n
+    best = np.full(n, -1, np.int64)
+    for i in range(len(b)):
+        lo = int(math.floor((b[i] - half[i] + math.pi) / width))
+        count = min(int(math.floor((b[i] + half[i] + math.pi) / width)) - lo + 1, n)
+        for c in range(count):
+            k = (lo + c) % n
+            j = best[k]
+            if j < 0 or r[i] < r[j]:
+                best[k] = i
+    m = 0
+    for k in range(n):
+        m += best[k] >= 0
+    bins = np.empty(m, np.int64)
+    keep = np.empty(m, np.int64)
+    m = 0
+    for k in range(n):
+        if best[k] >= 0:
+            bins[m], keep[m] = k, best[k]
+            m += 1
+    return bins, keep
+
+
+@njit(cache=True)
+def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distance, wide_gap, side):
+    """``fstm.find_gaps`` up to the bearings of the gap positions: walking the histogram's points CCW,
+    a break (gap) where neighbours are ``cluster_distance`` apart or half a turn of free bearings lies
+    between them; a gap up to ``wide_gap`` offers its middle, a wider or open one its two sides (``side``
+    inside each edge) and the goal direction if it lies within. Returns (positions K x 2, breaks)."""
+    m = len(px)
+    two_pi = 2.0 * math.pi
+    out = np.empty((3 * m, 2))
+    k = 0
+    breaks = 0
+    for i in range(m):
+        j = i + 1 if i + 1 < m else 0
+        chord = math.hypot(px[j] - px[i], py[j] - py[i])
+        free = (bins[j] - bins[i]) % n_bins
+        if free == 0:
+            free = n_bins                                  # a single occupied bin: all around
+        open_side = float(free) * (two_pi / n_bins) >= math.pi
+        if not (chord >= cluster_distance or open_side):
+            continue
+        breaks += 1
+        if not open_side and chord <= wide_gap:
+            out[k, 0], out[k, 1] = (px[i] + px[j]) / 2.0, (py[i] + py[j]) / 2.0
+            k += 1
+            continue
+        span = (bearing[j] - bearing[i]) % two_pi
+        if open_side and span < math.pi / 2:
+            span = span + two_pi
+        rp, rq = rng[i], rng[j]
+        lo = math.asin(min(1.0, side / rp))
+        hi = span - math.asin(min(1.0, side / rq))
+        if hi <= lo:                                       # too little room inside the edges
+            if not open_side:
+                out[k, 0], out[k, 1] = (px[i] + px[j]) / 2.0, (py[i] + py[j]) / 2.0
+                k += 1
+            continue
+        b0 = bearing[i]
+        out[k, 0], out[k, 1] = rp * math.cos(b0 + lo), rp * math.sin(b0 + lo)
+        out[k + 1, 0], out[k + 1, 1] = rq * math.cos(b0 + hi), rq * math.sin(b0 + hi)
+        k += 2
+        g = np.fmod(theta_goal - b0 + two_pi * 2, two_pi)
+        if lo < g < hi:
+            r = min(rp, rq)
+            out[k, 0], out[k, 1] = r * math.cos(theta_goal), r * math.sin(theta_goal)
+            k += 1
+    return out[:k], breaks
+
+
+@njit(cache=True, inline="always")
+def _seg_dist(px, py, ax, ay, abx, aby, l2):
+    """Distance from (px, py) to the segment a + t ab (l2 = |ab|^2 > 0), as ``fstm._segment_distance``."""
+    rx, ry = px - ax, py - ay
+    t = (rx * abx + ry * aby) / l2
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    return math.hypot(rx - t * abx, ry - t * aby)
+
+
+@njit(cache=True)
+def _hold_around(need, floor, dist, preferred):
+    for i in range(len(need)):
+        if dist[i] < preferred:
+            v = dist[i] - SLACK
+            if floor[i] > v:
+                v = floor[i]
+            if v < need[i]:
+                need[i] = v
+
+
+@njit(cache=True)
+def polyline_blocks(px, py, pr, path, clearance):
+    """True if a point comes closer to the polyline than min(clearance, its range - 1e-3) - SLACK: the
+    final check of the adjusted path against every point (``reference._verified``, with
+    ``common.polyline_distance``'s arithmetic); only points within the clearance of the path's bounding
+    box can fail it, the others are skipped."""
+    m = path.shape[0]
+    lox, loy = path[0, 0], path[0, 1]
+    hix, hiy = lox, loy
+    for v in range(1, m):
+        lox, hix = min(lox, path[v, 0]), max(hix, path[v, 0])
+        loy, hiy = min(loy, path[v, 1]), max(hiy, path[v, 1])
+    lox, loy, hix, hiy = lox - clearance, loy - clearance, hix + clearance, hiy + clearance
+    for i in range(len(px)):
+        x, y = px[i], py[i]
+        if not (x > lox and x < hix and y > loy and y < hiy):
+            continue
+        best = np.inf
+        for v in range(m - 1):
+            ax, ay = path[v, 0], path[v, 1]
+            abx, aby = path[v + 1, 0] - ax, path[v + 1, 1] - ay
+            l2 = max(abx * abx + aby * aby, EPS * EPS)
+            rx, ry = x - ax, y - ay
+            t = (rx * abx + ry * aby) / l2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            ex, ey = rx - t * abx, ry - t * aby
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+        if math.sqrt(best) < min(clearance, pr[i] - 1e-3) - SLACK:
+            return True
+    return False
+
+
+@njit(cache=True)
+def adjust_path(gx, gy, px, py, pr, preferred, minimum, radius, diameter, own_obstacle, iterations):
+    """``fstm.adjust_path`` on the points (px, py) with ranges pr. Returns (status, bends, path M x 2,
+    info: the numbers the failure message names)."""
+    info = np.zeros(3)
+    corridor = 2.0 * preferred + diameter
+    l2 = gx * gx + gy * gy
+    n_all = len(px)
+    line = np.empty(n_all)
+    inside = 0
+    for i in range(n_all):
+        if l2 <= EPS * EPS:
+            line[i] = math.hypot(px[i], py[i])
+        else:
+            line[i] = _seg_dist(px[i], py[i], 0.0, 0.0, gx, gy, l2)
+        inside += line[i] <= corridor
+    straight = np.empty((2, 2))
+    straight[0, 0], straight[0, 1], straight[1, 0], straight[1, 1] = 0.0, 0.0, gx, gy
+    if inside == 0:
+        return OK, 0, straight, info
+    x, y, d, r = np.empty(inside), np.empty(inside), np.empty(inside), np.empty(inside)
+    m = 0
+    for i in range(n_all):
+        if line[i] <= corridor:
+            x[m], y[m], d[m], r[m] = px[i], py[i], line[i], pr[i]
+            m += 1
+    n = inside
+    need, floor = np.empty(n), np.empty(n)
+    now = r[0]
+    for i in range(1, n):
+        if r[i] < now:
+            now = r[i]
+    for i in range(n):
+        need[i] = min(preferred, r[i] - 1e-3)
+        if now < preferred:
+            ramp = now - 1e-3 + (r[i] - now) * (preferred - now) / diameter
+            need[i] = min(need[i], max(ramp, min(minimum, now - 1e-3)))
+        floor[i] = min(minimum, need[i])
+    dist = np.empty(n)
+    for i in range(n):
+        dist[i] = math.hypot(x[i] - gx, y[i] - gy)
+        if dist[i] < floor[i] - 1e-9:
+            return GOAL_INSIDE, 0, straight, info
+    _hold_around(need, floor, dist, preferred)
+
+    # vertices (append-only) and, per vertex, the next one along the path (-1 at G)
+    cap = iterations + 2
+    vx, vy, following = np.empty(cap), np.empty(cap), np.full(cap, -1, np.int64)
+    vx[0], vy[0], vx[1], vy[1], following[0] = 0.0, 0.0, gx, gy, 1
+    nv = 2
+    seg = np.zeros(n, np.int64)
+    own2 = own_obstacle * own_obstacle
+    band_far = 2.0 * preferred
+    on_seg = np.empty(n, np.int64)
+    offset = np.empty(n)
+    for bends in range(iterations + 1):
+        k, worst = 0, need[0] - d[0]
+        for i in range(1, n):
+            if need[i] - d[i] > worst:
+                k, worst = i, need[i] - d[i]
+        if worst <= SLACK:
+            path = np.empty((nv, 2))
+            v, row = 0, 0
+            while v >= 0:
+                path[row, 0], path[row, 1] = vx[v], vy[v]
+                row += 1
+                v = following[v]
+            if polyline_blocks(px, py, pr, path, minimum):
+                return LEFT_REGION, bends, path, info
+            return OK, bends, path, info
+        if bends == iterations:
+            break
+        s = seg[k]
+        ax, ay, bx, by = vx[s], vy[s], vx[following[s]], vy[following[s]]
+        ux, uy = bx - ax, by - ay
+        length = py_hypot(ux, uy)
+        if length > EPS:
+            ux, uy = ux / length, uy / length
+        else:
+            ux, uy = 1.0, 0.0
+        nx, ny = -uy, ux
+        # P_col and the side to bend to; "through" an obstacle: round it on the cheaper side
+        no = 0
+        for i in range(n):
+            if need[i] - d[i] > 0.0 and seg[i] == s:
+                on_seg[no] = i
+                offset[no] = (x[i] - ax) * nx + (y[i] - ay) * ny
+                no += 1
+        mine = (x[k] - ax) * nx + (y[k] - ay) * ny
+        if mine >= 0.0:
+            cx, cy, sign = -nx, -ny, -1.0
+        else:
+            cx, cy, sign = nx, ny, 1.0
+        through = False
+        for q in range(no):
+            if offset[q] * sign > 0.0:
+                i = on_seg[q]
+                ex, ey = x[i] - x[k], y[i] - y[k]
+                if ex * ex + ey * ey < own2:
+                    through = True
+                    break
+        if through:
+            ql, lmax = 0, offset[0] + need[on_seg[0]]
+            qr, rmax = 0, -offset[0] + need[on_seg[0]]
+            for q in range(1, no):
+                lv = offset[q] + need[on_seg[q]]
+                rv = -offset[q] + need[on_seg[q]]
+                if lv > lmax:
+                    ql, lmax = q, lv
+                if rv > rmax:
+                    qr, rmax = q, rv
+            if lmax <= rmax:
+                cx, cy, k = nx, ny, on_seg[ql]
+            else:
+                cx, cy, k = -nx, -ny, on_seg[qr]
+        colx, coly = x[k], y[k]
+        # P_count: nearest across the path on the perpendicular through P_col, not of its obstacle
+        j, jover = -1, 0.0
+        for i in range(n):
+            rx, ry = x[i] - colx, y[i] - coly
+            over = rx * cx + ry * cy
+            if (over > 0.0 and abs(rx * ux + ry * uy) <= radius and over <= band_far
+                    and rx * rx + ry * ry >= own2):
+                if j < 0 or over < jover:
+                    j, jover = i, over
+        if j >= 0:
+            half = 0.5 * py_hypot(x[j] - colx, y[j] - coly)
+            if half < floor[k] - 1e-9 or half < floor[j] - 1e-9:
+                info[0], info[1], info[2] = 2 * half, colx, coly
+                return PASSAGE, bends, straight, info
+            wx, wy = (colx + x[j]) / 2.0, (coly + y[j]) / 2.0
+            if half < preferred + SLACK:
+                for i in range(n):
+                    dist[i] = math.hypot(x[i] - wx, y[i] - wy)
+                _hold_around(need, floor, dist, preferred)
+        else:
+            shift = -np.inf
+            for q in range(no):
+                i = on_seg[q]
+                if abs((x[i] - colx) * ux + (y[i] - coly) * uy) <= diameter:
+                    v = (x[i] - ax) * cx + (y[i] - ay) * cy + need[i]
+                    if v > shift:
+                        shift = v
+            shift = shift + SLACK
+            along = (colx - ax) * ux + (coly - ay) * uy
+            alt = (colx - ax) * cx + (coly - ay) * cy + preferred
+            out = alt if alt > shift else shift
+            wx, wy = ax + ux * along + cx * out, ay + uy * along + cy * out
+        if min(math.hypot(ax - wx, ay - wy), math.hypot(bx - wx, by - wy)) < 1e-3:
+            if d[k] < floor[k] - SLACK:
+                info[1], info[2] = colx, coly
+                return CANNOT_CLEAR, bends, straight, info
+            need[k] = min(need[k], d[k])
+            continue
+        w = nv
+        vx[w], vy[w] = wx, wy
+        following[w] = following[s]
+        following[s] = w
+        nv += 1
+        abx, aby, cbx, cby = wx - ax, wy - ay, bx - wx, by - wy
+        l2a, l2b = abx * abx + aby * aby, cbx * cbx + cby * cby
+        for i in range(n):
+            h0 = _seg_dist(x[i], y[i], ax, ay, abx, aby, l2a)
+            h1 = _seg_dist(x[i], y[i], wx, wy, cbx, cby, l2b)
+            best = h1 if h1 < h0 else h0
+            if seg[i] == s or best < d[i]:
+                d[i] = best
+                seg[i] = s if h0 <= h1 else w
+    return NO_PATH, iterations, straight, info
+
+
+@njit(cache=True)
+def blocked_at(points, check, clearance, horizon):
+    """GTM's check: the range of the nearest point closer than min(clearance, its distance to the
+    robot - 1e-3) to the polyline ``check`` (which starts at the robot), within ``horizon`` + clearance
+    of the robot and the clearance of the polyline's bounding box; inf if none."""
+    m = check.shape[0]
+    lox, loy = check[0, 0], check[0, 1]
+    hix, hiy = lox, loy
+    for v in range(1, m):
+        lox, hix = min(lox, check[v, 0]), max(hix, check[v, 0])
+        loy, hiy = min(loy, check[v, 1]), max(hiy, check[v, 1])
+    lox, loy, hix, hiy = lox - clearance, loy - clearance, hix + clearance, hiy + clearance
+    nearest = np.inf
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        if not (x > lox and x < hix and y > loy and y < hiy):
+            continue
+        rng = math.hypot(x, y)
+        if not rng <= horizon + clearance:
+            continue
+        best = np.inf
+        for v in range(m - 1):
+            ax, ay = check[v, 0], check[v, 1]
+            abx, aby = check[v + 1, 0] - ax, check[v + 1, 1] - ay
+            l2 = max(abx * abx + aby * aby, EPS * EPS)
+            rx, ry = x - ax, y - ay
+            t = (rx * abx + ry * aby) / l2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+            ex, ey = rx - t * abx, ry - t * aby
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+        to_robot = math.hypot(x - check[0, 0], y - check[0, 1])
+        if math.sqrt(best) < min(clearance, to_robot - 1e-3) and rng < nearest:
+            nearest = rng
+    return nearest
+
+
+@njit(cache=True)
+def finite_rows(points):
+    """The rows of an N x 2 array whose two coordinates are finite, in order (a new array)."""
+    n = 0
+    for i in range(points.shape[0]):
+        n += math.isfinite(points[i, 0]) and math.isfinite(points[i, 1])
+    out = np.empty((n, 2))
+    n = 0
+    for i in range(points.shape[0]):
+        if math.isfinite(points[i, 0]) and math.isfinite(points[i, 1]):
+            out[n, 0], out[n, 1] = points[i, 0], points[i, 1]
+            n += 1
+    return out
+
+
+@njit(cache=True)
+def front_distance(points, half, body, horizon):
+    """``common.front_distance`` on an N x 2 array: how far the robot drives straight before touching
+    a point of the strip ``2 half`` wide ahead (``body`` = max(0, radius - half)); ``horizon`` if none."""
+    found, nearest = False, 0.0
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        if x > 0.0 and abs(y) < half:
+            along = x - math.sqrt(max(half * half - y * y, 0.0))
+            if not found or along < nearest:
+                found, nearest = True, along
+    if not found:
+        return horizon
+    return max(0.0, min(horizon, nearest - body))
+
+
+@njit(cache=True)
+def project_on(xy, lo, hi, px, py):
+    """``gtm.PlanTracker.project``'s search: the segment of ``xy[lo:hi + 1]`` nearest to (px, py)
+    (the first of equals), as (its index from lo, t along it, its squared length, the distance)."""
+    best, bt, bl2, bd = 0, 0.0, 0.0, np.inf
+    for k in range(hi - lo):
+        ax, ay = xy[lo + k, 0], xy[lo + k, 1]
+        abx, aby = xy[lo + k + 1, 0] - ax, xy[lo + k + 1, 1] - ay
+        l2 = max(abx * abx + aby * aby, EPS * EPS)
+        t = ((px - ax) * abx + (py - ay) * aby) / l2
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        d = math.hypot(ax + t * abx - px, ay + t * aby - py)
+        if k == 0 or d < bd:
+            best, bt, bl2, bd = k, t, l2, d
+    return best, bt, bl2, bd
+
+
+_warm = False
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) every kernel with the argument types the cycle passes; once per
+    process (about 0.5 s from the cache, several seconds the first time on a machine)."""
+    global _warm
+    if _warm:
+        return
+    xy = np.array([[1.0, 0.1], [1.2, -0.3], [0.8, 0.5], [1.5, 0.0]])
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+    r = np.hypot(x, y)
+    py_hypot(3.0, 4.0)
+    bins, keep = histogram_bins(np.arctan2(y, x), np.full(4, 0.05), r, 360)
+    gap_positions(x[keep], y[keep], np.arctan2(y, x)[keep], r[keep], bins, 360, 0.0, 0.55, 1.2, 0.37)
+    adjust_path(2.0, 0.0, x, y, r, 0.35, 0.27, 0.25, 0.5, 0.55, 12)
+    polyline_blocks(x, y, r, np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27)
+    blocked_at(finite_rows(xy), np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27, 2.0)
+    front_distance(finite_rows(xy), 0.25, 0.0, 3.0)
+    project_on(finite_rows(xy), 0, 3, 0.5, 0.1)
+    _warm = True
