@@ -54,8 +54,13 @@ def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajec
                 if i == len(traj) or modules[i] != modules[start_i]:
                     m = modules[start_i]
                     seg = traj[start_i:min(i + 1, len(traj)), :2]
-                    ax.plot(seg[:, 0], seg[:, 1], lw=2.2, color=MODULE_COLOURS.get(m, "k"),
+                    colour = MODULE_COLOURS.get(m, "k")
+                    ax.plot(seg[:, 0], seg[:, 1], lw=2.2, color=colour,
                             label=m if m not in seen else None, solid_capstyle="round")
+                    if m not in ("IDLE",) and np.ptp(seg, axis=0).max() < 0.05 and i - start_i > 1:
+                        # A module that held the robot in place (WM waiting, PRM asking) has no length
+                        # to show: mark the spot instead.
+                        ax.plot(seg[0, 0], seg[0, 1], marker="o", ms=9, mfc=colour, mec="k", ls="none")
                     seen.add(m)
                     start_i = i
         else:
