@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import signal
 import sys
 import time
 from pathlib import Path
@@ -30,12 +29,9 @@ def cmd_up(args: argparse.Namespace) -> int:
     opts = StackOptions(mode="realtime" if args.realtime else "lockstep", connect=args.connect, port=args.port,
                         robot=args.robot, config=args.config, overrides=args.set, controller=args.controller,
                         log_dir=out / "logs" / scen.name)
-    stop = {"flag": False}
+    from services.runtime import StopFlag
 
-    def on_signal(signum, frame):
-        stop["flag"] = True
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopFlag()
     tty = sys.stdout.isatty()
     shown = {"at": 0.0, "module": None, "notes": 0}
 
@@ -62,13 +58,12 @@ def cmd_up(args: argparse.Namespace) -> int:
           f"{'router ' + args.connect if args.connect else f'embedded router on tcp/127.0.0.1:{args.port}'}",
           flush=True)
     try:
-        result = run_scenario(scen, opts, progress=progress, should_stop=lambda: stop["flag"])
+        result = run_scenario(scen, opts, progress=progress, should_stop=lambda: bool(stop))
     except StackError as exc:
         print(f"zenav up: {exc}", file=sys.stderr)
         return 2
     finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+        stop.restore()
     if tty:
         print()
     out.mkdir(parents=True, exist_ok=True)
@@ -125,15 +120,15 @@ def cmd_echo(args: argparse.Namespace) -> int:
     key = args.key if absolute else f"{robot}/{args.key}"
     count = {"n": 0}
     session = _session(args)
-    stop = {"flag": False}
-    signal.signal(signal.SIGINT, lambda *a: stop.__setitem__("flag", True))
-    signal.signal(signal.SIGTERM, lambda *a: stop.__setitem__("flag", True))
+    from services.runtime import StopFlag
+
+    stop = StopFlag()
     import queue
 
     q: queue.SimpleQueue = queue.SimpleQueue()
     sub = session.declare_subscriber(key, lambda s: q.put((str(s.key_expr), s.payload.to_bytes())))
     try:
-        while not stop["flag"] and (args.count is None or count["n"] < args.count):
+        while not stop and (args.count is None or count["n"] < args.count):
             try:
                 k, payload = q.get(timeout=0.1)
             except queue.Empty:

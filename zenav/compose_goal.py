@@ -19,11 +19,12 @@ import argparse
 import logging
 import math
 import os
-import signal
 import sys
 import threading
 import time
 import uuid
+
+from services.runtime.node import StopFlag
 
 SERVICES = ("sensor_sim", "motor_bridge", "local_map", "planner", "behavior")
 RESEND_PERIOD = 1.0    # s between goal re-sends until the behavior acknowledges it
@@ -214,14 +215,8 @@ def run(args, session, should_stop) -> tuple[int, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):
-        stop["flag"] = True
-
     # Handlers first: as PID 1 in a container, a signal with no handler is ignored, not fatal.
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = StopFlag()
     logging.basicConfig(stream=sys.stderr, level=logging.INFO,
                         format="%(asctime)s %(levelname)-5s %(name)s: %(message)s", datefmt="%H:%M:%S")
     args = build_parser().parse_args(argv)
@@ -243,14 +238,14 @@ def main(argv: list[str] | None = None) -> int:
             session = zenoh.open(config)
             break
         except zenoh.ZError as exc:
-            if stop["flag"]:
+            if stop:
                 return 130
             if time.monotonic() > deadline:
                 log.error("FAILED: no router within %.0fs (%s)", args.ready_timeout, exc)
                 return 1
             time.sleep(0.5)
     try:
-        code, why = run(args, session, lambda: stop["flag"])
+        code, why = run(args, session, lambda: bool(stop))
     except (ScenarioError, FileNotFoundError) as exc:
         code, why = 2, f"bad scenario: {exc}"
     finally:

@@ -11,9 +11,10 @@ from __future__ import annotations
 import argparse
 import logging
 import os
-import signal
 import sys
 import time
+
+from services.runtime.node import StopFlag
 
 POLL = 0.1  # s between checks of the stop flag: `docker compose down` returns within about this
 
@@ -27,14 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    stop = {"flag": False}
-
-    def on_signal(signum, frame):
-        stop["flag"] = True
-
     # Handlers first: as PID 1 in a container, a signal with no handler is ignored, not fatal.
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop = StopFlag()
 
     args = build_parser().parse_args(argv)
     logging.basicConfig(stream=sys.stderr, level=logging.INFO,
@@ -54,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     try:
         log.info("router %s listening on %s", session.zid(), ", ".join(listen))
-        while not stop["flag"]:
+        while not stop:
             time.sleep(POLL)
         log.info("stopping")
     finally:

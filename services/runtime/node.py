@@ -62,6 +62,26 @@ def add_common_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--log-level", default=None, help="DEBUG, INFO, WARNING (env ZENAV_LOG_LEVEL; default INFO)")
 
 
+class StopFlag:
+    """Set by SIGINT/SIGTERM: a plain flag that loops poll (not an Event, DESIGN 8). For processes that
+    are not services (the router, the launcher, the CLI's tools). ``restore()`` puts the old handlers
+    back."""
+
+    def __init__(self) -> None:
+        self.set = False
+        self._old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        self.set = True
+
+    def __bool__(self) -> bool:
+        return self.set
+
+    def restore(self) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+
 @dataclass
 class TypedPublisher:
     """Publishes one message type on one key; ``put`` encodes."""
