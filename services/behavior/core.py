@@ -42,7 +42,7 @@ from .modules import kernels
 from .modules.cfm import CfmResult, contour_following
 from .modules.common import STOP, Command, drive_to, wrap
 from .modules.fstm import FstmResult, free_space_tracking
-from .modules.gtm import GtmResult, PlanTracker, goal_tracking
+from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
 from .modules.wm import WaitState
 
@@ -71,7 +71,7 @@ class Decision:
 _NO_GAPS = np.empty((0, 3), np.float32)
 
 
-class BehaviorCore:
+class BehaviorCore(GoalHolder):
     #: the routines of the cycle that do the geometry; ``bench/bench_cores.py`` times a subclass with the
     #: plain reference path adjustment (``modules/reference.py``) beside this one
     goal_tracking = staticmethod(goal_tracking)
@@ -87,32 +87,8 @@ class BehaviorCore:
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
-    def set_goal(self, goal_xy_yaw: tuple[float, float, float], tolerance: float, goal_id: str) -> None:
-        self.goal = tuple(float(v) for v in goal_xy_yaw)
-        self.tolerance = float(tolerance)
-        self.goal_id = goal_id
-        self._plan: PlanTracker | None = None
-        self._line: PlanTracker | None = None
-        self._reset_navigation()
-
-    def set_plan(self, poses: np.ndarray, goal_id: str) -> bool:
-        """Install the planner's path for the current goal; returns False (and ignores it) for a stale
-        goal id. An empty path means "no plan": the straight line to the goal is tracked instead."""
-        if self.goal is None or goal_id != self.goal_id:
-            return False
-        poses = np.asarray(poses, dtype=np.float64)
-        self._plan = PlanTracker(poses) if len(poses) else None
-        return True
-
-    def clear_goal(self) -> None:
-        self.goal: tuple[float, float, float] | None = None
-        self.tolerance = 0.0
-        self.goal_id = ""
-        self._plan = None
-        self._line = None
-        self._reset_navigation()
-
     def _reset_navigation(self) -> None:
+        self._line: PlanTracker | None = None        # the straight line to the goal, when there is no plan
         self.module = Module.IDLE
         self._pending: Module | None = None
         self._pending_count = 0

@@ -45,7 +45,7 @@ from services.runtime.config import NavConfig
 
 from .core import Decision, Replanner
 from .modules.common import front_distance, polyline_distance, to_base, to_map
-from .modules.gtm import PlanTracker
+from .modules.gtm import GoalHolder, PlanTracker
 
 _NO_GAPS = np.empty((0, 3), np.float32)
 
@@ -62,7 +62,7 @@ class Window:
     score: np.ndarray           # (K,) objective, -inf where inadmissible
 
 
-class DWACore:
+class DWACore(GoalHolder):
     """Dynamic Window Approach with the :class:`BehaviorCore` interface (module ``DWA``)."""
 
     def __init__(self, cfg: NavConfig, replanner: Replanner | None = None):
@@ -75,28 +75,7 @@ class DWACore:
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
-    def set_goal(self, goal_xy_yaw: tuple[float, float, float], tolerance: float, goal_id: str) -> None:
-        self.goal = tuple(float(v) for v in goal_xy_yaw)
-        self.tolerance = float(tolerance)
-        self.goal_id = goal_id
-        self._plan: PlanTracker | None = None
-        self._reset()
-
-    def set_plan(self, poses: np.ndarray, goal_id: str) -> bool:
-        if self.goal is None or goal_id != self.goal_id:
-            return False
-        poses = np.asarray(poses, dtype=np.float64)
-        self._plan = PlanTracker(poses) if len(poses) else None
-        return True
-
-    def clear_goal(self) -> None:
-        self.goal: tuple[float, float, float] | None = None
-        self.tolerance = 0.0
-        self.goal_id = ""
-        self._plan = None
-        self._reset()
-
-    def _reset(self) -> None:
+    def _reset_navigation(self) -> None:
         self.module = Module.IDLE
         self.command = (0.0, 0.0)             # the last (v, w) sent: the centre of the next window
         self._last_stamp: float | None = None

@@ -92,6 +92,40 @@ class GtmResult:
     distance_left: float        # m along the path from the robot's projection to its end (+ offset)
 
 
+class GoalHolder:
+    """The goal and global path a controller works on, the part every controller shares (the paper's
+    selector and the DWA baseline). Subclasses define ``_reset_navigation`` for their own state."""
+
+    goal: tuple[float, float, float] | None
+    _plan: PlanTracker | None
+
+    def set_goal(self, goal_xy_yaw: tuple[float, float, float], tolerance: float, goal_id: str) -> None:
+        self.goal = tuple(float(v) for v in goal_xy_yaw)
+        self.tolerance = float(tolerance)
+        self.goal_id = goal_id
+        self._plan = None
+        self._reset_navigation()
+
+    def set_plan(self, poses: np.ndarray, goal_id: str) -> bool:
+        """Install the planner's path for the current goal; returns False (and ignores it) for a stale
+        goal id. An empty path means "no plan": the straight line to the goal is tracked instead."""
+        if self.goal is None or goal_id != self.goal_id:
+            return False
+        poses = np.asarray(poses, dtype=np.float64)
+        self._plan = PlanTracker(poses) if len(poses) else None
+        return True
+
+    def clear_goal(self) -> None:
+        self.goal = None
+        self.tolerance = 0.0
+        self.goal_id = ""
+        self._plan = None
+        self._reset_navigation()
+
+    def _reset_navigation(self) -> None:
+        raise NotImplementedError
+
+
 def path_violations(points: np.ndarray, path: np.ndarray, clearance: float) -> np.ndarray:
     """Mask of points closer than ``clearance`` to ``path``. A point already closer than that to the
     robot (path[0]) only counts if the path brings the robot nearer to it: a path leading away from an
