@@ -196,7 +196,7 @@ class BehaviorCore(GoalHolder):
                          f"cycles ({self._pending_count} so far): {why}"
 
         # the active module's command
-        command, subgoal = self._command(gtm, fstm, cfm, front, self._side_clearance(pts))
+        command, subgoal = self._command(gtm, fstm, cfm, front)
         if self.module in (Module.FSTM, Module.CFM) and fstm is not None and fstm.theta is not None:
             self._theta_prev_map = wrap(fstm.theta + pose[2])
         elif self.module == Module.GTM:
@@ -241,15 +241,8 @@ class BehaviorCore(GoalHolder):
         self._replan_failed = False
         return True
 
-    def _side_clearance(self, pts: np.ndarray) -> float:
-        """Distance from the robot's edge to the nearest point beside or ahead of it (x > -radius)."""
-        near = pts[pts[:, 0] > -self.robot.radius]
-        if not len(near):
-            return math.inf
-        return float(np.sqrt((near * near).sum(axis=1)).min()) - self.robot.radius
-
-    def _command(self, gtm: GtmResult, fstm: FstmResult | None, cfm: CfmResult | None, front: float,
-                 side: float = math.inf) -> tuple[Command, np.ndarray | None]:
+    def _command(self, gtm: GtmResult, fstm: FstmResult | None, cfm: CfmResult | None, front: float
+                 ) -> tuple[Command, np.ndarray | None]:
         m = self.module
         target: np.ndarray | None = None
         if m in (Module.GTM, Module.PRM) and not (m == Module.PRM and self._replan_failed):
@@ -260,4 +253,4 @@ class BehaviorCore(GoalHolder):
             target = fstm.subgoal
         if target is None:
             return STOP, None
-        return drive_to(target, front, self.b, self.robot, side), target
+        return drive_to(target, front, self.b, self.robot), target

@@ -58,8 +58,6 @@ class BehaviorConfig(_Section):
     front_width: float = Pos
     stop_distance: float = NonNeg
     slow_distance: float = Pos
-    side_slow_distance: float = Pos
-    side_min_speed: float = Field(gt=0, le=1)
     heading_gain: float = Pos
     turn_in_place: float = Pos
     k1: float = NonNeg

@@ -35,9 +35,6 @@ behavior:
                               #   (the robot's diameter: what it sweeps driving straight)
   stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here
   slow_distance: 1.0          # m between the robot's edge and the obstacle ahead: full speed beyond
-  side_slow_distance: 0.25    # m from the robot's edge to anything beside or ahead below which v falls
-                              #   (to side_min_speed at contact): tighter arcs through doorways
-  side_min_speed: 0.4         # fraction of the speed left at contact by the side term
   heading_gain: 2.0           # w = gain * heading error, clipped to max_angular
   turn_in_place: 1.0          # rad; heading errors above this turn on the spot before driving
   k1: 1.0                     # FSTM cost weight: |theta_goal - theta_gap|   (go where the goal is)

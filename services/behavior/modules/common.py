@@ -80,22 +80,16 @@ STOP = Command(0.0, 0.0)
 
 
 def drive_to(target: tuple[float, float] | np.ndarray, front: float, cfg: BehaviorConfig,
-             robot: RobotConfig, side: float = math.inf) -> Command:
+             robot: RobotConfig) -> Command:
     """The paper's motion law: v from the front distance (zero at ``stop_distance``, full beyond
     ``slow_distance``, linear between), w toward the (sub)goal. Large heading errors turn on the spot;
-    v also falls with cos(heading error) so the robot does not sweep wide arcs.
-
-    Beyond the paper: v also falls when anything beside or ahead is within ``side_slow_distance`` of the
-    robot's edge (``side``), to ``side_min_speed`` of full at contact. A robot turning through a doorway at
-    full speed sweeps an arc wider than the line it aims along and clips the jamb (seen on MRPB's
-    office); slower, the same turn rate gives a tighter arc."""
+    v also falls with cos(heading error) so the robot does not sweep wide arcs."""
     err = math.atan2(float(target[1]), float(target[0]))
     w = max(-robot.max_angular, min(robot.max_angular, cfg.heading_gain * err))
     if abs(err) > cfg.turn_in_place:
         return Command(0.0, w)
     scale = (front - cfg.stop_distance) / (cfg.slow_distance - cfg.stop_distance)
-    side_scale = cfg.side_min_speed + (1.0 - cfg.side_min_speed) * max(0.0, min(1.0, side / cfg.side_slow_distance))
-    v = robot.max_linear * max(0.0, min(1.0, scale)) * max(0.0, math.cos(err)) * side_scale
+    v = robot.max_linear * max(0.0, min(1.0, scale)) * max(0.0, math.cos(err))
     return Command(max(robot.min_linear, min(robot.max_linear, v)), w)
 
 
