@@ -88,7 +88,6 @@ class BehaviorCore(GoalHolder):
 
     # --- inputs ----------------------------------------------------------------------------------------
     def _reset_navigation(self) -> None:
-        self._line: PlanTracker | None = None        # the straight line to the goal, when there is no plan
         self.module = Module.IDLE
         self._pending: Module | None = None
         self._pending_count = 0
@@ -209,13 +208,6 @@ class BehaviorCore(GoalHolder):
                         path=fstm.path if fstm is not None and self.module in (Module.FSTM, Module.CFM) else None)
 
     # --- helpers ---------------------------------------------------------------------------------------
-    def _tracker(self, pose: tuple[float, float, float]) -> PlanTracker:
-        if self._plan is not None:
-            return self._plan
-        if self._line is None:
-            self._line = PlanTracker(np.array([[pose[0], pose[1]], [self.goal[0], self.goal[1]]]))
-        return self._line
-
     def _theta_prev(self, pose: tuple[float, float, float]) -> float | None:
         return None if self._theta_prev_map is None else wrap(self._theta_prev_map - pose[2])
 

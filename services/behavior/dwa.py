@@ -227,13 +227,6 @@ class DWACore(GoalHolder):
         self.command = (0.0, 0.0)
         return Decision(0.0, 0.0, module, previous, "", reason, None, _NO_GAPS, front, nav, left)
 
-    def _tracker(self, pose: tuple[float, float, float]) -> PlanTracker:
-        if self._plan is not None:
-            return self._plan
-        if self._line is None:
-            self._line = PlanTracker(np.array([[pose[0], pose[1]], [self.goal[0], self.goal[1]]]))
-        return self._line
-
     def _maybe_replan(self, stamp: float, pose, pts: np.ndarray, tracker: PlanTracker, s: float,
                       left: float) -> bool:
         if left < self._best_left - 0.2 or self._best_left_at is None:

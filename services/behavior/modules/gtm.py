@@ -98,12 +98,14 @@ class GoalHolder:
 
     goal: tuple[float, float, float] | None
     _plan: PlanTracker | None
+    _line: PlanTracker | None
 
     def set_goal(self, goal_xy_yaw: tuple[float, float, float], tolerance: float, goal_id: str) -> None:
         self.goal = tuple(float(v) for v in goal_xy_yaw)
         self.tolerance = float(tolerance)
         self.goal_id = goal_id
         self._plan = None
+        self._line = None
         self._reset_navigation()
 
     def set_plan(self, poses: np.ndarray, goal_id: str) -> bool:
@@ -120,7 +122,17 @@ class GoalHolder:
         self.tolerance = 0.0
         self.goal_id = ""
         self._plan = None
+        self._line = None
         self._reset_navigation()
+
+    def _tracker(self, pose: tuple[float, float, float]) -> PlanTracker:
+        """The global path to follow: the plan, or without one the straight line from where the robot
+        was when it first needed one to the goal."""
+        if self._plan is not None:
+            return self._plan
+        if self._line is None:
+            self._line = PlanTracker(np.array([[pose[0], pose[1]], [self.goal[0], self.goal[1]]]))
+        return self._line
 
     def _reset_navigation(self) -> None:
         raise NotImplementedError
