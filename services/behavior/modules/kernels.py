@@ -174,6 +174,25 @@ def _seg_dist(px, py, ax, ay, abx, aby, l2):
     return math.hypot(rx - t * abx, ry - t * aby)
 
 
+@njit(cache=True, inline="always")
+def _min_d2_to_polyline(x, y, path, m):
+    """Least squared distance from (x, y) to the polyline ``path[:m]`` (the ``path_violations`` /
+    ``polyline_distance`` arithmetic, operation for operation)."""
+    best = np.inf
+    for v in range(m - 1):
+        ax, ay = path[v, 0], path[v, 1]
+        abx, aby = path[v + 1, 0] - ax, path[v + 1, 1] - ay
+        l2 = max(abx * abx + aby * aby, EPS * EPS)
+        rx, ry = x - ax, y - ay
+        t = (rx * abx + ry * aby) / l2
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        ex, ey = rx - t * abx, ry - t * aby
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best = d2
+    return best
+
+
 @njit(cache=True)
 def _hold_around(need, floor, dist, preferred):
     for i in range(len(need)):
@@ -202,18 +221,7 @@ def polyline_blocks(px, py, pr, path, clearance):
         x, y = px[i], py[i]
         if not (x > lox and x < hix and y > loy and y < hiy):
             continue
-        best = np.inf
-        for v in range(m - 1):
-            ax, ay = path[v, 0], path[v, 1]
-            abx, aby = path[v + 1, 0] - ax, path[v + 1, 1] - ay
-            l2 = max(abx * abx + aby * aby, EPS * EPS)
-            rx, ry = x - ax, y - ay
-            t = (rx * abx + ry * aby) / l2
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            ex, ey = rx - t * abx, ry - t * aby
-            d2 = ex * ex + ey * ey
-            if d2 < best:
-                best = d2
+        best = _min_d2_to_polyline(x, y, path, m)
         if math.sqrt(best) < min(clearance, pr[i] - 1e-3) - SLACK:
             return True
     return False
@@ -410,18 +418,7 @@ def blocked_at(points, check, clearance, horizon):
         rng = math.hypot(x, y)
         if not rng <= horizon + clearance:
             continue
-        best = np.inf
-        for v in range(m - 1):
-            ax, ay = check[v, 0], check[v, 1]
-            abx, aby = check[v + 1, 0] - ax, check[v + 1, 1] - ay
-            l2 = max(abx * abx + aby * aby, EPS * EPS)
-            rx, ry = x - ax, y - ay
-            t = (rx * abx + ry * aby) / l2
-            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-            ex, ey = rx - t * abx, ry - t * aby
-            d2 = ex * ex + ey * ey
-            if d2 < best:
-                best = d2
+        best = _min_d2_to_polyline(x, y, check, m)
         to_robot = math.hypot(x - check[0, 0], y - check[0, 1])
         if math.sqrt(best) < min(clearance, to_robot - 1e-3) and rng < nearest:
             nearest = rng
