@@ -10,7 +10,10 @@ the runs.
 ``--compare``: lockstep sim/wall of our controller on a suite's cases (paper: its four scenarios; barn:
 train worlds 5, 125, 245; mrpb: the first test of four maps), today's code against the ``--baseline``
 commit (checked out into a temporary git worktree and run as its own processes), runs interleaved
-old/new so both see the same machine load. sim/wall counts from the start of the run to arrival.
+old/new so both see the same machine load. Old and new run the same world (the baseline's: ideal
+conditions, pose from truth); a third column runs today's code under the scenario's own conditions
+(realistic, pose from the localizer where there is a map). sim/wall counts from the start of the run
+to arrival.
 """
 
 from __future__ import annotations
@@ -92,6 +95,20 @@ def compare_cases(suite: str, data: str) -> list:
     raise SystemExit(f"--compare: unknown suite {suite!r} (paper, barn, mrpb)")
 
 
+def old_compatible(scen):
+    """The scenario as the baseline commit can read it: without the fields added since (the robot profile
+    and anything else equal to its default), so old and new run the same world."""
+    import yaml
+
+    data = yaml.safe_load(Path(scen.path).read_text())
+    robot = data.get("robot", {})
+    if robot.get("profile") is None:
+        robot.pop("profile", None)
+    path = Path(tempfile.mkdtemp()) / Path(scen.path).name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return scenario_mod.load(str(path))
+
+
 def compare(suites: list[str], baseline: str, data: str) -> None:
     import json
     import os
@@ -112,25 +129,31 @@ def compare(suites: list[str], baseline: str, data: str) -> None:
         warm = bm.write_scenario(scenario_mod.load("default"), Path(tempfile.mkdtemp()))
         subprocess.run([sys.executable, "-c", BASELINE_RUN, warm.path], cwd=tree, env=env, capture_output=True)
         run_scenario(warm, StackOptions(mode="lockstep", port=free_port(), log_dir=Path(tempfile.mkdtemp())))
-        print(f"{'suite':6s} {'case':34s} {'old sim/wall':>13s} {'new sim/wall':>13s}")
+        print(f"{'suite':6s} {'case':34s} {'old sim/wall':>13s} {'new sim/wall':>13s} {'new, realistic':>15s}")
         for suite in suites:
-            old_sum, new_sum = [0.0, 0.0], [0.0, 0.0]
+            sums = {k: [0.0, 0.0] for k in ("old", "new", "real")}
             for scen in compare_cases(suite, data):
-                scen = bm.write_scenario(scen, Path(tempfile.mkdtemp()))
+                real_scen = bm.write_scenario(scen, Path(tempfile.mkdtemp()))
+                scen = old_compatible(real_scen)
                 out = subprocess.run([sys.executable, "-c", BASELINE_RUN, scen.path], cwd=tree, env=env,
                                      capture_output=True, text=True)
                 if out.returncode != 0:
                     raise SystemExit(f"baseline run failed:\n{out.stderr[-2000:]}")
-                old = json.loads(out.stdout.strip().splitlines()[-1])
-                r = run_scenario(scen, StackOptions(mode="lockstep", port=free_port(), log_dir=Path(tempfile.mkdtemp())))
-                new = {"ok": r.success, "sim": r.time, "wall": r.wall_time}
-                for acc, row in ((old_sum, old), (new_sum, new)):
-                    acc[0] += row["sim"]
-                    acc[1] += row["wall"]
+                rows = {"old": json.loads(out.stdout.strip().splitlines()[-1])}
+                # The same file under the old code's world (ideal conditions, pose from truth), then the
+                # scenario as it is today (realistic conditions, the default pose source).
+                for key, s_, opts in (("new", scen, {"conditions": "ideal", "pose": "truth"}), ("real", real_scen, {})):
+                    r = run_scenario(s_, StackOptions(mode="lockstep", port=free_port(),
+                                                      log_dir=Path(tempfile.mkdtemp()), **opts))
+                    rows[key] = {"ok": r.success, "sim": r.time, "wall": r.wall_time}
+                for key, row in rows.items():
+                    sums[key][0] += row["sim"]
+                    sums[key][1] += row["wall"]
                 mark = lambda row: f"{row['sim'] / row['wall']:6.1f}x{'' if row['ok'] else ' FAIL'}"
-                print(f"{suite:6s} {scen.name:34s} {mark(old):>13s} {mark(new):>13s}", flush=True)
-            print(f"{suite:6s} {'all (sim / wall summed)':34s} {old_sum[0] / old_sum[1]:12.1f}x "
-                  f"{new_sum[0] / new_sum[1]:12.1f}x")
+                print(f"{suite:6s} {scen.name:34s} {mark(rows['old']):>13s} {mark(rows['new']):>13s} "
+                      f"{mark(rows['real']):>15s}", flush=True)
+            print(f"{suite:6s} {'all (sim / wall summed)':34s} " + " ".join(
+                f"{sums[k][0] / sums[k][1]:{w}.1f}x" for k, w in (("old", 12), ("new", 12), ("real", 14))))
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=root, capture_output=True)
         shutil.rmtree(tree.parent, ignore_errors=True)

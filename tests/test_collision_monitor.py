@@ -4,9 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from services.motor_bridge.collision_monitor import (CollisionMonitor, collision_time, points_inside, scan_points,
-                                                     swept)
+from services.motor_bridge.collision_monitor import (ROLLOUT_STEP, CollisionMonitor, collision_time, points_inside,
+                                                     scan_points, swept)
 from services.motor_bridge.core import MotorBridgeCore
 from services.runtime import load_config
 
@@ -26,6 +28,32 @@ def test_points_inside_a_square():
     sq = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
     mask = points_inside(sq, np.array([[0, 0], [0.99, 0.5], [1.01, 0], [0, -1.2]]))
     assert mask.tolist() == [True, True, False, False]
+
+
+def _hits_at(fp, pts, v, w, t):
+    """Scan points inside the footprint driven along the arc (v, w) for t seconds: the definition, one pose."""
+    th = w * t
+    x, y = ((v / w * math.sin(th), v / w * (1 - math.cos(th))) if abs(w) > 1e-9 else (v * t, 0.0))
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = pts[:, 0] - x, pts[:, 1] - y
+    return int(np.count_nonzero(points_inside(fp, np.column_stack([c * dx + s * dy, -s * dx + c * dy]))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), max_size=60),
+       st.floats(-0.6, 0.6), st.one_of(st.just(0.0), st.floats(-1.5, 1.5)), st.integers(1, 3))
+def test_collision_time_is_the_first_rollout_pose_that_touches(points, v, w, n):
+    """Checked pose by pose against the definition: the footprint at the returned time holds at least
+    ``min_points`` points and no earlier pose of the rollout does; None means no pose within the horizon
+    does (the one-pass version skips points beyond the footprint's circumscribed circle: this finds out
+    if that ever drops a point that counts)."""
+    fp = np.asarray(CFG.robot.footprint_polygon(), float)
+    pts = np.array(points, float).reshape(-1, 2)
+    horizon = CFG.collision_monitor.time_before_collision
+    t_c = collision_time(fp, pts, v, w, horizon, n)
+    times = [k * ROLLOUT_STEP for k in range(int(math.ceil(horizon / ROLLOUT_STEP)) + 1)]
+    first = next((t for t in times if _hits_at(fp, pts, v, w, t) >= n), None)
+    assert t_c == first
 
 
 def test_swept_zone_reaches_ahead_by_the_distance():

@@ -245,3 +245,18 @@ def test_inbound_initialpose_scan_and_odom():
     k = inb.expected_key("odom", "/odom")
     back = inb.accept("odom", k, k, core.serialize(odom.msg, odom.msgtype), att)
     assert isinstance(back, Odometry) and back.pose.yaw == pytest.approx(0.5) and back.linear == pytest.approx(0.3)
+
+
+def test_inbound_ros_scan_carries_the_configured_laser_mount():
+    """A ROS laser is rarely at base_link's origin; the bridge reads no /tf_static, so its mount comes from
+    config and reaches local_map as the scan's sensor_pose (a laser 0.2 m ahead sees walls 0.2 m closer)."""
+    cfg = load_config().ros2_bridge.model_copy(update={"laser_pose": (0.2, -0.05, math.pi)})
+    inb = core.Inbound(cfg)
+    att = rmw.Attachment(1, 0, rmw.gid_for("x")).encode()
+    _, msgs = _messages()
+    scan = next(m for m in msgs if m.stream == "scan")
+    k = inb.expected_key("scan", "/scan")
+    back = inb.accept("scan", k, k, core.serialize(scan.msg, scan.msgtype), att)
+    assert back.sensor_pose.as_tuple() == pytest.approx((0.2, -0.05, math.pi))
+    assert core.Inbound(load_config().ros2_bridge).accept("scan", k, k, core.serialize(scan.msg, scan.msgtype),
+                                                         att).sensor_pose.as_tuple() == (0.0, 0.0, 0.0)

@@ -86,8 +86,12 @@ def scan_points(angle_min: float, angle_increment: float, ranges: np.ndarray, ra
 def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angular: float, horizon: float,
                    min_points: int) -> float | None:
     """First time (s) at which the footprint, driven at (linear, angular) from the origin, contains at
-    least ``min_points`` of ``pts``; None if not within ``horizon``."""
+    least ``min_points`` of ``pts``; None if not within ``horizon``. The poses every ``ROLLOUT_STEP`` along
+    the arc are checked in one vectorised pass (it runs on every command, on the scan-to-motor path)."""
+    if len(pts) < min_points:
+        return None
     steps = int(math.ceil(horizon / ROLLOUT_STEP))
+    poses = []
     for k in range(steps + 1):
         t = k * ROLLOUT_STEP
         th = angular * t
@@ -95,13 +99,20 @@ def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angula
             x, y = linear / angular * math.sin(th), linear / angular * (1.0 - math.cos(th))
         else:
             x, y = linear * t, 0.0
-        # The points in the robot frame at time t.
-        c, s = math.cos(th), math.sin(th)
-        dx, dy = pts[:, 0] - x, pts[:, 1] - y
-        local = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
-        if np.count_nonzero(points_inside(footprint, local)) >= min_points:
-            return t
-    return None
+        poses.append((t, x, y, math.cos(th), math.sin(th)))
+    t, x, y, c, s = (np.array(col)[:, None] for col in zip(*poses))
+    # Rows: times, columns: points. Only a point within the footprint's circumscribed circle of a pose can
+    # be inside the footprint there: the polygon test runs on those alone.
+    dx, dy = pts[None, :, 0] - x, pts[None, :, 1] - y
+    reach2 = float(np.max(np.einsum("ij,ij->i", footprint, footprint))) * (1.0 + 1e-9)
+    rows, cols = np.nonzero(dx * dx + dy * dy <= reach2)
+    if len(rows) < min_points:
+        return None
+    cr, sr, dxr, dyr = c[rows, 0], s[rows, 0], dx[rows, cols], dy[rows, cols]
+    local = np.column_stack([cr * dxr + sr * dyr, -sr * dxr + cr * dyr])
+    hits = np.bincount(rows[points_inside(footprint, local)], minlength=len(poses)) >= min_points
+    first = int(np.argmax(hits))
+    return float(t[first, 0]) if hits[first] else None
 
 
 class CollisionMonitor:

@@ -280,7 +280,8 @@ def scan_from_ros(m: Any, cfg: Ros2BridgeConfig, seq: int) -> LaserScan:
                      angle_min=float(m.angle_min), angle_increment=float(m.angle_increment),
                      range_min=max(0.0, float(m.range_min)), range_max=float(m.range_max), ranges=ranges,
                      intensities=intens if len(intens) == len(ranges) and len(intens) else None,
-                     scan_time=max(0.0, float(m.scan_time)))
+                     scan_time=max(0.0, float(m.scan_time)),
+                     sensor_pose=Pose(x=cfg.laser_pose[0], y=cfg.laser_pose[1], yaw=cfg.laser_pose[2]))
 
 
 def odom_from_ros(m: Any, cfg: Ros2BridgeConfig, seq: int) -> Odometry:

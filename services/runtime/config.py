@@ -360,6 +360,7 @@ class Ros2BridgeConfig(_Section):
     plain_keys: bool
     plain_prefix: str = Field(pattern=r"^[A-Za-z0-9_-]+(/[A-Za-z0-9_-]+)*$")
     frames: Ros2Frames
+    laser_pose: tuple[float, float, float]   # x, y, yaw of a ROS laser in base_link (no TF lookup here)
     publish: Ros2Publish
     subscribe: Ros2Subscribe
 

@@ -264,6 +264,8 @@ ros2_bridge:
                               #   raw CDR, no attachment) for users of that bridge
   plain_prefix: ros2          # first key chunk in plain mode; must differ from the robot namespace
   frames: {map: map, odom: odom, base: base_link, laser: laser}
+  laser_pose: [0.0, 0.0, 0.0] # m, m, rad: where a ROS laser (subscribe.scan) sits in base_link; the bridge
+                              #   does not read /tf_static, so give its base_link -> laser transform here
   # zenav -> ROS: one ROS topic per stream; "" turns it off. Relative names go under `namespace`
   # (/r1/scan with namespace /r1, as ROS nodes do); a leading / makes a name absolute.
   publish:
