@@ -75,7 +75,7 @@ def test_shipped_run_replays_to_its_recorded_decisions():
     assert {r.module for r in recorded} >= {"GTM", "FSTM", "CFM"}   # the run switches behaviors
     replayed = bag.replay(contents, cfg)
     n, diffs = bag.compare(recorded, replayed)
-    assert n >= 80 and diffs == []
+    assert n >= 100 and diffs == []
     assert bag.replay(contents, cfg) == replayed                  # deterministic
     # the comparison can fail: another gain gives other decisions
     other = load_config(overrides=["behavior.k1=0.2", "behavior.safety_margin=0.25"])
@@ -141,3 +141,31 @@ def test_zenav_play_live_feeds_scan_and_odom_into_a_running_local_map(router, pr
         last = probe.wait_for("local_map", lambda g: g.scan_seq == scans[-1].seq, timeout=20.0)
     assert last.origin.x == pytest.approx(contents.of("odom")[-1].pose.x, abs=0.2)
     assert {g.scan_seq for g in probe.got("local_map")} >= {s.seq for s in scans[-10:]}
+
+
+@pytest.mark.integration
+def test_zenav_up_record_writes_a_bag_that_mcap_reads_and_play_reproduces(tmp_path, capsys):
+    """The live path: `zenav up --record` records the running stack; the independent mcap reader finds the
+    ROS view and the raw channels, the ROS messages decode, and replaying the bag gives its decisions."""
+    from zenav.cli import main
+    from zenav.testing import free_port
+
+    rec = tmp_path / "rec"
+    scenario = Path(__file__).parent / "data" / "ros2_short.yaml"
+    assert main(["up", "--lockstep", "--scenario", str(scenario), "--port", str(free_port()),
+                 "--out", str(tmp_path / "out"), "--record", str(rec)]) == 0
+    (mcap_file,) = rec.glob("*.mcap")
+    counts: dict[str, int] = {}
+    first: dict[str, object] = {}
+    with open(mcap_file, "rb") as f:
+        for _, ch, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+            first.setdefault(ch.topic, msg)
+    for topic in ("/scan", "/odom", "/tf", "/local_map", "/plan", "/footprint", "/zenav/behavior",
+                  "/zenav/scan", "/zenav/odom", "/zenav/goal", "/zenav/behavior/state", "/zenav/base/cmd"):
+        assert counts.get(topic, 0) > 0, f"{topic} missing from the recording: {sorted(counts)}"
+    assert counts["/scan"] >= 50 and len(first["/scan"].ranges) > 0
+    assert first["/local_map"].info.resolution == pytest.approx(load_config().local_map.resolution)
+    capsys.readouterr()
+    assert main(["play", str(rec)]) == 0
+    assert "SAME:" in capsys.readouterr().out
