@@ -1,7 +1,8 @@
 """Faults and fuzz against one running realtime stack (five real services, started once for the module):
 
 1. navigation with faults on the way: behavior frozen (SIGSTOP) for 1 s, then local_map frozen, then
-   motor_bridge killed and restarted, then the planner frozen (the robot drives on), then sensor_sim
+   local_map killed and restarted, then motor_bridge killed and restarted, then motor_bridge frozen,
+   then the planner frozen (the robot drives on), then sensor_sim
    frozen (the world with it: on waking the base is at rest at once), then the router restarted, then odometry and scans with jumping
    stamps injected: each time the base stands still within the stop bound (the router's: sensor_sim's own
    watchdog), then the robot drives on and reaches the goal with no contact;
@@ -100,20 +101,21 @@ def test_navigation_survives_frozen_and_killed_services(stack):
     truths = Truths(probe)
     goal = Goal(pose=Pose(x=9.0, y=3.0), tolerance=0.3, id="faults")
     probe.put(keys.GOAL, goal)
-    for victim in ("behavior", "local_map", "motor_bridge"):
+    watchdog = load_config().sim.base_watchdog
+    for victim, sig in (("behavior", signal.SIGSTOP), ("local_map", signal.SIGSTOP), ("local_map", signal.SIGKILL),
+                        ("motor_bridge", signal.SIGKILL), ("motor_bridge", signal.SIGSTOP)):
+        fault = f"{victim} {signal.Signals(sig).name}"
         wait_until(lambda: (r := truths.since(time.monotonic() - 0.1)) and r[-1].linear > 0.15, 30,
-                   f"the robot driving before {victim}'s fault")
+                   f"the robot driving before {fault}")
         t0 = time.monotonic()
-        if victim == "motor_bridge":
-            procs[victim].proc.send_signal(signal.SIGKILL)
-        else:
-            procs[victim].proc.send_signal(signal.SIGSTOP)
-        stopped = wait_until(lambda: truths.stopped_after(t0), 5, f"the base at rest after {victim}'s fault")
-        bound = STOP_BOUND if victim != "motor_bridge" else load_config().sim.base_watchdog + 0.15
-        print(f"fault {victim}: base at rest {stopped * 1e3:.0f} ms after it (bound {bound * 1e3:.0f} ms)")
-        assert stopped <= bound, (victim, stopped)
+        procs[victim].proc.send_signal(sig)
+        stopped = wait_until(lambda: truths.stopped_after(t0), 5, f"the base at rest after {fault}")
+        # Without motor_bridge nothing reaches the base: the simulated base's own watchdog stops it.
+        bound = STOP_BOUND if victim != "motor_bridge" else watchdog + 0.15
+        print(f"fault {fault}: base at rest {stopped * 1e3:.0f} ms after it (bound {bound * 1e3:.0f} ms)")
+        assert stopped <= bound, (fault, stopped)
         time.sleep(1.0)                        # the fault lasts a second (this is the fault, not a wait)
-        if victim == "motor_bridge":
+        if sig == signal.SIGKILL:
             procs[victim].stop()
             procs[victim] = start(victim, router.endpoint, log_dir)
         else:

@@ -1,6 +1,7 @@
-"""Faults: the router killed mid-run in every scenario of the paper suite (lockstep, realistic): the
-launcher's supervisor restarts it on the same port, the services and the launcher reconnect, and the
-run ends at its goal with no contact."""
+"""Faults: the router killed mid-run in every scenario of the paper suite and in one case of each data
+suite (a BARN world; an MRPB test, pose from the localizer) (lockstep, realistic): the launcher's
+supervisor restarts it on the same port, the services and the launcher reconnect, and the run ends at
+its goal with no contact."""
 
 import signal
 
@@ -8,17 +9,31 @@ import pytest
 
 from navlib import scenario as scenario_mod
 from zenav.run import StackOptions, run_scenario
-from zenav.testing import free_port
+from zenav.testing import SHARED_DATA, free_port
 
 pytestmark = pytest.mark.integration
 
 PAPER_SUITE = ("paper_a_corridor", "paper_b_utrap", "paper_c_crowd", "paper_d_dynamic")
+NEEDS_DATA = pytest.mark.skipif(not (SHARED_DATA / "barn").is_dir() or not (SHARED_DATA / "mrpb").is_dir(),
+                                reason=f"BARN/MRPB data not at {SHARED_DATA}")
+DATA_CASES = (pytest.param("barn_train_5", marks=NEEDS_DATA), pytest.param("mrpb_office01add_1", marks=NEEDS_DATA))
+
+
+def load_case(name, folder):
+    """A built-in scenario, or a data suite's case written out for the services (as `zenav bench` does)."""
+    from zenav import benchmarks as bm
+
+    if name == "barn_train_5":
+        return bm.write_scenario(bm.barn_scenario(SHARED_DATA, 5), folder)
+    if name.startswith("mrpb_"):
+        return bm.write_scenario(next(s for s in bm.mrpb_scenarios(SHARED_DATA) if s.name == name), folder)
+    return scenario_mod.load(name)
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("name", PAPER_SUITE)
+@pytest.mark.parametrize("name", PAPER_SUITE + DATA_CASES)
 def test_navigation_resumes_after_the_router_is_killed(name, tmp_path):
-    scen = scenario_mod.load(name)
+    scen = load_case(name, tmp_path / "scenario")
     killed = {"at": None, "pid": None}
 
     def progress(truth, state, status, sup):

@@ -1,6 +1,6 @@
 """Fault: the laser goes silent for a second mid-run while the world goes on (a USB hiccup, a driver
 restarting; ``sim.scan_outages``). The base stops by the watchdogs, no contact, and the run goes on to its
-goal once scans come back (lockstep, realistic)."""
+goal once scans come back (realistic; lockstep in the crowd, realtime on the default course)."""
 
 import numpy as np
 import pytest
@@ -16,9 +16,10 @@ START, LENGTH = 3.0, 1.0
 
 
 @pytest.mark.timeout(200)
-def test_a_scan_outage_stops_the_base_and_the_run_goes_on(tmp_path):
-    scen = scenario_mod.load("paper_c_crowd")
-    opts = StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path / "logs", wall_limit=150,
+@pytest.mark.parametrize("name, mode", [("paper_c_crowd", "lockstep"), ("default", "realtime")])
+def test_a_scan_outage_stops_the_base_and_the_run_goes_on(name, mode, tmp_path):
+    scen = scenario_mod.load(name)
+    opts = StackOptions(mode=mode, port=free_port(), log_dir=tmp_path / "logs", wall_limit=150,
                         overrides=[f"sim.scan_outages=[[{START}, {LENGTH}]]"])
     result = run_scenario(scen, opts)
     assert result.collisions == 0
