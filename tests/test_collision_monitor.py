@@ -69,6 +69,13 @@ def test_scan_points_drop_no_returns():
     np.testing.assert_allclose(pts, [[0.0, -1.0]], atol=1e-6)
 
 
+def test_scan_points_are_placed_by_the_lasers_mount():
+    """A laser 0.3 m ahead of the base origin looking backwards sees a return at 0.2 m: 0.1 m ahead of the
+    origin, not 0.2 m behind it (a mount taken as the origin would put obstacles in the wrong place)."""
+    pts = scan_points(0.0, 0.1, np.array([0.2], np.float32), 0.02, 5.6, (0.3, 0.05, math.pi))
+    np.testing.assert_allclose(pts, [[0.1, 0.05]], atol=1e-9)
+
+
 def test_nothing_near_leaves_the_command_alone():
     m = monitor()
     m.scan(0.0, wall(3.0))

@@ -12,8 +12,8 @@ works (nav2_collision_monitor README: stop, slowdown and approach models, most a
   ``t_c / time_before_collision`` so the robot always stays that long from contact. Touching now = stop.
 - a scan older than ``scan_timeout`` (or none yet) is no evidence of free space: stop.
 
-Pure: numpy, no zenoh, no clock (``now`` is the caller's receive clock). The laser is taken to sit at the
-base origin, looking along +x (the simulator's and our Pioneer mount); points are in the base frame.
+Pure: numpy, no zenoh, no clock (``now`` is the caller's receive clock). Points are in the base frame:
+each scan's returns are placed by the scan's own ``sensor_pose`` (the laser's mount).
 """
 
 from __future__ import annotations
@@ -75,12 +75,14 @@ def points_inside(polygon: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 
 def scan_points(angle_min: float, angle_increment: float, ranges: np.ndarray, range_min: float,
-                range_max: float) -> np.ndarray:
-    """The returns of a scan as N x 2 points in the laser (= base) frame; no-returns dropped."""
+                range_max: float, sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The returns of a scan as N x 2 points in the base frame (the laser at ``sensor_pose`` = x, y, yaw in
+    the base frame, the scan's own ``sensor_pose``); no-returns dropped."""
     r = np.asarray(ranges, dtype=np.float64)
     a = angle_min + angle_increment * np.arange(len(r))
     ok = np.isfinite(r) & (r >= range_min) & (r < range_max)
-    return np.column_stack([r[ok] * np.cos(a[ok]), r[ok] * np.sin(a[ok])])
+    lx, ly, lyaw = sensor_pose
+    return np.column_stack([lx + r[ok] * np.cos(a[ok] + lyaw), ly + r[ok] * np.sin(a[ok] + lyaw)])
 
 
 def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angular: float, horizon: float,

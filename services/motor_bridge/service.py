@@ -118,7 +118,8 @@ class MotorBridgeService:
             self.send(out, cmd.stamp, cmd.scan_seq)
 
     def on_scan(self, scan: LaserScan) -> None:
-        pts = scan_points(scan.angle_min, scan.angle_increment, scan.ranges, scan.range_min, scan.range_max)
+        pts = scan_points(scan.angle_min, scan.angle_increment, scan.ranges, scan.range_min, scan.range_max,
+                          scan.sensor_pose.as_tuple())
         if self.clock == "base":
             # Lockstep: the world stands still until this scan is answered; the answer is checked on it.
             self.held_scans[scan.seq] = pts
