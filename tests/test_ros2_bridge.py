@@ -29,6 +29,8 @@ pytestmark = pytest.mark.integration
 LASERSCAN_HASH = "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828"
 TF_HASH = "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087"
 POSESTAMPED_HASH = "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8"
+ODOMETRY_HASH = "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0"   # as test_ros2_rmw pins it
+INITIALPOSE_HASH = "RIHS01_26432f9803e43727d3c8f668d1fdb3c630f548af631e2f4e31382371bfea3b6e"
 
 
 @pytest.fixture
@@ -170,6 +172,82 @@ def test_fake_ros_node_sees_scan_and_tf_and_its_goal_drives_the_stack(tmp_path):
             ros.close()
     log = next(p for p in procs if p.name == "ros2_bridge").log()
     assert "no_attachment" in log and "malformed" in log, log[-2000:]
+
+
+def test_zenav_up_ros2_joins_a_ros_router_for_the_whole_run(tmp_path):
+    """The user's command: `zenav up --ros2 --ros2-connect ENDPOINT` runs the stack on its own
+    (authenticated) router with the bridge on the ROS machine's router: the fake ROS node hears /scan and
+    /odom while the run goes on, and the run still ends at its goal."""
+    import subprocess
+    import sys
+
+    from zenav.testing import free_port
+
+    scen_file = str(Path(__file__).parent / "data" / "ros2_short.yaml")
+    with Router(secure=False) as ros_router:
+        ros = FakeRosNode(ros_router.endpoint)
+        try:
+            ros.subscribe("scan", "sensor_msgs/msg/LaserScan", "sensor_msgs::msg::dds_::LaserScan_", LASERSCAN_HASH)
+            ros.subscribe("odom", "nav_msgs/msg/Odometry", "nav_msgs::msg::dds_::Odometry_", ODOMETRY_HASH)
+            up = subprocess.run([sys.executable, "-m", "zenav.cli", "up", "--lockstep", "--scenario", scen_file,
+                                 "--port", str(free_port()), "--out", str(tmp_path / "out"), "--ros2",
+                                 "--ros2-connect", ros_router.endpoint], capture_output=True, text=True, timeout=180)
+            assert up.returncode == 0, up.stdout[-2000:] + up.stderr[-2000:]
+            assert len(ros.got("scan")) >= 20 and len(ros.got("scan")[0].ranges) > 10
+            assert ros.got("odom") and ros.dropped_no_attachment == 0
+        finally:
+            ros.close()
+
+
+def test_rviz_initialpose_sets_the_localizers_estimate(tmp_path):
+    """RViz's 2D Pose Estimate from the ROS side (a PoseWithCovarianceStamped on /initialpose) reaches the
+    localizer through the bridge: its first pose is the one given, its spread the covariance's."""
+    import numpy as np
+
+    from navlib.mapio import save_map_yaml
+    from schemas import LaserScan, Odometry
+    from test_localizer import small_room
+
+    map_yaml = save_map_yaml(small_room(), tmp_path / "room.yaml")
+    name = "geometry_msgs/msg/PoseWithCovarianceStamped"
+    enc = serialize_dynamic(name, core.msgdef(name))[name]
+    cov = [0.0] * 36
+    cov[0] = cov[7] = 0.02 ** 2
+    cov[35] = 0.02 ** 2
+    x, y, yaw = 1.2, 1.6, 0.4
+    cdr = enc({"header": {"stamp": {"sec": 1, "nanosec": 0}, "frame_id": "map"},
+               "pose": {"pose": {"position": {"x": x, "y": y, "z": 0.0},
+                                 "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}},
+                        "covariance": cov}})
+    with Router() as stack, Router(secure=False) as ros_router:
+        ros = FakeRosNode(ros_router.endpoint)
+        probe = Probe(stack.endpoint)
+        procs = []
+        try:
+            pub = ros.publisher("initialpose", "geometry_msgs::msg::dds_::PoseWithCovarianceStamped_", INITIALPOSE_HASH)
+            probe.record(keys.POSE)
+            procs = [ServiceProcess("localizer", stack.endpoint, "--map", str(map_yaml), log_dir=tmp_path),
+                     ServiceProcess("ros2_bridge", stack.endpoint, "--ros2-connect", ros_router.endpoint, log_dir=tmp_path)]
+            probe.wait_alive("localizer", "ros2_bridge", timeout=60.0)
+            stamp = [1.0]
+
+            def poses():
+                if not probe.got(keys.POSE):   # RViz sends once; a user clicks again if nothing happened
+                    pub.put(cdr, attachment=rmw.Attachment(int(stamp[0] * 10), 0, bytes(range(16))).encode())
+                probe.put(keys.ODOM, Odometry(stamp=stamp[0], pose=Pose()))
+                probe.put(keys.SCAN, LaserScan(stamp=stamp[0], angle_min=-2.0, angle_increment=4.0 / 49,
+                                               range_min=0.02, range_max=5.6, ranges=np.full(50, np.nan, np.float32)))
+                stamp[0] += 0.1
+                return probe.got(keys.POSE)
+
+            first = wait_until(poses, 20.0, "a pose from the localizer after /initialpose", poll=0.2)[0]
+            assert first.pose.as_tuple() == pytest.approx((x, y, yaw), abs=0.03)
+            assert first.covariance is not None and math.sqrt(float(np.asarray(first.covariance)[0, 0])) < 0.1
+        finally:
+            for p in reversed(procs):
+                p.stop()
+            probe.close()
+            ros.close()
 
 
 def test_latched_local_map_reaches_a_late_joining_transient_local_subscriber(plain_router):

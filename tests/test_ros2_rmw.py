@@ -142,6 +142,32 @@ def test_cdr_round_trips_through_mcap_ros2_byte_for_byte():
         assert serialize_dynamic(name, core.msgdef(name))[name](decoded) == data, name
 
 
+def test_inbound_cdr_from_the_independent_encoder_reads_back_byte_for_byte():
+    """The other direction: what a ROS node sends (written here by mcap-ros2's encoder, not rosbags) is read
+    by the bridge's rosbags types and written again to the same bytes: RViz's goal and pose estimate, and
+    the stamped command a ROS base driver receives (cmd_vel_stamped)."""
+    q = {"x": 0.0, "y": 0.0, "z": math.sin(0.35), "w": math.cos(0.35)}
+    header = {"stamp": {"sec": 7, "nanosec": 250_000_000}, "frame_id": "map"}
+    pose = {"position": {"x": 1.5, "y": -2.0, "z": 0.0}, "orientation": q}
+    values = {
+        "geometry_msgs/msg/PoseStamped": {"header": header, "pose": pose},
+        "geometry_msgs/msg/PoseWithCovarianceStamped": {"header": header, "pose": {
+            "pose": pose, "covariance": [0.01 * k for k in range(36)]}},
+        "geometry_msgs/msg/TwistStamped": {"header": header, "twist": {
+            "linear": {"x": 0.3, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": -0.2}}},
+    }
+    for name, v in values.items():
+        data = serialize_dynamic(name, core.msgdef(name))[name](v)
+        ours = core.deserialize(data, name)
+        assert core.serialize(ours, name) == data, name
+        assert core.seconds(ours.header.stamp) == pytest.approx(7.25)
+    cfg = load_config().ros2_bridge
+    goal = core.goal_from_ros(core.deserialize(serialize_dynamic(
+        "geometry_msgs/msg/PoseStamped", core.msgdef("geometry_msgs/msg/PoseStamped"))["geometry_msgs/msg/PoseStamped"](
+        values["geometry_msgs/msg/PoseStamped"]), "geometry_msgs/msg/PoseStamped"), cfg, 0)
+    assert (goal.pose.x, goal.pose.y, goal.pose.yaw) == pytest.approx((1.5, -2.0, 0.7))
+
+
 def test_conversions_carry_the_values():
     to, msgs = _messages()
     by = {}

@@ -68,3 +68,42 @@ def test_foxglove_client_subscribes_and_gets_scans(router):
     name = "sensor_msgs/msg/LaserScan"
     got = generate_dynamic(name, channel["schema"])[name](payload)
     assert np.allclose(got.ranges, scan.ranges) and got.header.frame_id == "laser"
+
+
+@pytest.mark.integration
+def test_zenav_view_beside_zenav_up_realtime_streams_the_simulators_scans(tmp_path):
+    """The user's two commands: `zenav up --realtime` in one terminal, `zenav view --connect` in another;
+    a Foxglove client gets the simulator's scans from the view."""
+    import signal
+    import subprocess
+    import sys
+
+    from zenav.testing import wait_until
+
+    port, ws_port = free_port(), free_port()
+    up = subprocess.Popen([sys.executable, "-m", "zenav.cli", "up", "--realtime", "--port", str(port),
+                           "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    view = None
+    try:
+        lines: list[str] = []
+        view = subprocess.Popen([sys.executable, "-m", "zenav.cli", "view", "--connect", f"tcp/127.0.0.1:{port}",
+                                 "--ws-port", str(ws_port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        import threading
+        threading.Thread(target=lambda: lines.extend(view.stdout), daemon=True).start()
+        wait_until(lambda: any("Foxglove WebSocket on" in ln for ln in lines), 60.0, "zenav view serving")
+        channel, payload = asyncio.run(_get_scan(ws_port, lambda: None))
+        name = "sensor_msgs/msg/LaserScan"
+        got = generate_dynamic(name, channel["schema"])[name](payload)
+        assert len(got.ranges) == 181          # the default scenario's laser: the paper's 181 beams and np.isfinite(np.asarray(got.ranges)).any()
+    finally:
+        for p in (view, up):
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in (view, up):
+            if p is not None:
+                try:
+                    p.wait(timeout=15)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+    assert view.returncode == 0, "".join(lines)[-2000:]
