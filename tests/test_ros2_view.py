@@ -107,3 +107,22 @@ def test_zenav_view_beside_zenav_up_realtime_streams_the_simulators_scans(tmp_pa
                 except subprocess.TimeoutExpired:
                     p.kill()
     assert view.returncode == 0, "".join(lines)[-2000:]
+
+
+def test_the_foxglove_layout_and_rviz_config_name_only_topics_zenav_sends():
+    """The shipped views refer to topics by name; a renamed topic would leave a panel empty, silently."""
+    import re
+    from pathlib import Path
+
+    docs = Path(__file__).parents[1] / "docs" / "ros2"
+    cfg = load_config().ros2_bridge
+    sent = {"/" + t.strip("/") for t in cfg.publish.model_dump().values() if t} | {"/cmd_vel"}
+    heard = {"/" + t.strip("/") for t in cfg.subscribe.model_dump().values() if t}
+    layout = json.loads((docs / "foxglove-layout.json").read_text())
+    text = json.dumps(layout["configById"])
+    used = set(re.findall(r'"(/[a-z_/]+?)(?:\.[a-z_.]+)?"', text))
+    assert used and used <= sent | heard, used - sent - heard
+    assert "/odom" in used and "/scan" in used and "/local_map" in used and "/plan" in used
+    rviz = (docs / "zenav.rviz").read_text()
+    rviz_topics = set(re.findall(r"Value: (/[a-z_/]+)\s*$", rviz, re.M))
+    assert rviz_topics and rviz_topics <= sent | heard, rviz_topics - sent - heard
