@@ -32,6 +32,26 @@ def test_behavior_killed_mid_run_resumes_its_goal(tmp_path):
     assert "resuming goal" in log and "resumed with a new plan" in log
 
 
+def test_sensor_sim_killed_mid_run_is_a_failed_run_with_its_reason(tmp_path):
+    """The simulator SIGKILLed: the supervisor restarts it, its world starts again at t = 0 and the
+    launcher ends the run FAILED with the reason, never as a success (no contact either)."""
+    scen = scenario_mod.load("default")
+    killed = {"at": None}
+
+    def progress(truth, state, status, sup):
+        if killed["at"] is None and truth is not None and truth.stamp > 3.0:
+            sup.children["sensor_sim"].proc.send_signal(signal.SIGKILL)
+            killed["at"] = truth.stamp
+
+    opts = StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path / "logs", wall_limit=120)
+    result = run_scenario(scen, opts, progress=progress)
+    assert killed["at"] is not None
+    assert any("sensor_sim exited" in r for r in result.restarts), result.restarts
+    assert not result.success
+    assert "the simulator restarted" in result.reason, result.reason
+    assert result.collisions == 0
+
+
 class _Session:
     def declare_subscriber(self, key, cb):
         self.__dict__.setdefault("cbs", {})[key] = cb
