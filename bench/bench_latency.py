@@ -69,7 +69,8 @@ def stats(values_s) -> str:
     return f"p50 {np.percentile(a, 50):6.2f}  p99 {np.percentile(a, 99):6.2f}  max {a.max():6.2f} ms  (n={len(a)})"
 
 
-def run_stack(endpoint: str, scen_name: str, duration: float, rate: float, logs: str) -> tuple[dict, dict, dict]:
+def run_stack(endpoint: str, scen_name: str, duration: float, rate: float, logs: str, laser_latency: float = 0.0,
+              state_rate: float | None = None) -> tuple[dict, dict, dict]:
     from navlib import scenario as scenario_mod
     from schemas import (BaseCommand, BaseState, Goal, LaserScan, LocalGrid, Odometry, Path as PathMsg,
                          PathReason, Pose, Pose2D, VelocityCommand, keys)
@@ -121,22 +122,28 @@ def run_stack(endpoint: str, scen_name: str, duration: float, rate: float, logs:
             t0 = time.monotonic()
             probe.put(keys.GOAL, Goal(stamp=t0, pose=Pose(x=gx, y=gy), id="lat"))
             probe.put(keys.PLAN, PathMsg(stamp=t0, poses=plan, goal_id="lat", reason=PathReason.GOAL))
-            period, seq = 1.0 / rate, 0
+            # The base reports at state_rate (the scan rate when None); every scan is stamped laser_latency
+            # before it goes out (its capture time), as a real laser's are: odometry at that stamp has then
+            # already arrived, and local_map need not wait for it.
+            per_scan = max(1, round((state_rate or rate) / rate))
+            period, seq, tick = 1.0 / (rate * per_scan), 0, 0
             nxt = time.perf_counter()
             end = nxt + duration
             while nxt < end:
                 stamp = time.monotonic()
-                with lock:
-                    seq_at_stamp[stamp] = seq
                 probe.put(keys.BASE_STATE, BaseState(stamp=stamp, pose=Pose(x=x, y=y, yaw=yaw)))
                 probe.put(keys.POSE, Pose2D(stamp=stamp, pose=Pose(x=x, y=y, yaw=yaw)))
-                scan = LaserScan(stamp=stamp, seq=seq, angle_min=laser.angle_min,
-                                 angle_increment=laser.angle_increment, range_min=laser.range_min,
-                                 range_max=laser.range_max, ranges=ranges, scan_time=period).encode()
-                sizes["scan"].append(len(scan))
-                sent[seq] = time.perf_counter()
-                probe.put(keys.SCAN, scan)
-                seq += 1
+                if tick % per_scan == 0:
+                    with lock:
+                        seq_at_stamp[stamp] = seq
+                    scan = LaserScan(stamp=max(0.0, stamp - laser_latency), seq=seq, angle_min=laser.angle_min,
+                                     angle_increment=laser.angle_increment, range_min=laser.range_min,
+                                     range_max=laser.range_max, ranges=ranges, scan_time=1.0 / rate).encode()
+                    sizes["scan"].append(len(scan))
+                    sent[seq] = time.perf_counter()
+                    probe.put(keys.SCAN, scan)
+                    seq += 1
+                tick += 1
                 nxt += period
                 time.sleep(max(0.0, nxt - time.perf_counter()))
             deadline = time.monotonic() + 2.0
@@ -203,6 +210,10 @@ def main() -> None:
                                                                  "couple of minutes)")
     ap.add_argument("--rate", type=float, default=10.0, help="scans per second (default 10, the paper's laser)")
     ap.add_argument("--scenario", default="default")
+    ap.add_argument("--conditions", choices=("ideal", "realistic"), default="realistic",
+                    help="realistic (default): scans stamped the laser's latency before they go out and the base "
+                         "reporting at 50 Hz, as sim.laser and the base under `realistic`; ideal: a scan stamped "
+                         "when sent, with the base's state of that instant (local_map waits for its odometry)")
     ap.add_argument("--relay", nargs=4, metavar=("ENDPOINT", "IN", "OUT", "SIZE"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.relay:
@@ -216,16 +227,23 @@ def main() -> None:
     print(f"machine: {platform.machine()} cpus={len(os.sched_getaffinity(0))} python {platform.python_version()}"
           f"  commit {commit}  date {time.strftime('%Y-%m-%d %H:%M')}  load {os.getloadavg()[0]:.2f}")
     with Router() as router, tempfile.TemporaryDirectory() as logs:
-        sent, got, sizes = run_stack(router.endpoint, args.scenario, args.duration, args.rate, logs)
+        from services.runtime import load_config
+
+        real = load_config(overrides=["sim.conditions=realistic"]).sim if args.conditions == "realistic" else None
+        latency = real.laser.latency if real else 0.0
+        state_rate = 50.0 if real else None
+        sent, got, sizes = run_stack(router.endpoint, args.scenario, args.duration, args.rate, logs, latency, state_rate)
         warm = sorted(sent)[10:]                       # the first second warms caches and JITs
         lat = [got["base/cmd"][k] - sent[k] for k in warm if k in got["base/cmd"]]
         missing = sum(k not in got["base/cmd"] for k in warm)
         print(f"== scan -> base/cmd through local_map, behavior, motor_bridge ({args.scenario}, {args.rate:g} Hz, "
-              f"{args.duration:g} s; payload bytes {sizes})")
+              f"{args.duration:g} s, {args.conditions}: scans stamped {latency * 1e3:.0f} ms before they go out, "
+              f"base state at {state_rate or args.rate:g} Hz; payload bytes {sizes})")
         print(f"scan to base/cmd        {stats(lat)}   unanswered {missing}")
         od = [got["odom"][k] - sent[k] for k in warm if k in got["odom"]]
-        print(f"  (odom at the scan's stamp, via motor_bridge, passes the router {stats(od)} after the scan:"
-              " local_map waits for it)")
+        if not latency:
+            print(f"  (odom at the scan's stamp, via motor_bridge, passes the router {stats(od)} after the scan:"
+                  " local_map waits for it)")
         lm = [got["local_map"][k] - sent[k] for k in warm if k in got["local_map"]]
         cv = [got["cmd_vel"][k] - got["local_map"][k] for k in warm if k in got["cmd_vel"] and k in got["local_map"]]
         bc = [got["base/cmd"][k] - got["cmd_vel"][k] for k in warm if k in got["base/cmd"] and k in got["cmd_vel"]]
