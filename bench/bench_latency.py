@@ -1,11 +1,13 @@
 """Scan-to-command latency in realtime: a scan through the router and local_map, behavior and motor_bridge
 to the ``base/cmd`` that answers it, beside the floor of three bare Zenoh hops of the same payload sizes.
 
-    .venv/bin/python bench/bench_latency.py [--duration 20] [--rate 10] [--scenario default]
+    .venv/bin/python bench/bench_latency.py [--duration 20] [--rate 10] [--scenario default] [--conditions realistic]
 
 This script plays the simulator: at ``--rate`` Hz it publishes ``base/state`` and ``pose`` (the robot
 standing at the scenario's start) and then a ``scan`` (ranges from the simulator core, seq k), and times, on one
-clock, the ``base/cmd`` whose ``scan_seq`` is k. The three real service processes run against an
+clock, the ``base/cmd`` whose ``scan_seq`` is k. Under ``--conditions realistic`` (the default) each scan is
+stamped the laser's latency (100 ms) before it goes out and the base reports at 50 Hz, as the simulator
+does under ``realistic``; ``ideal`` stamps a scan when it is sent. The three real service processes run against an
 in-process router (127.0.0.1, scouting off), with a goal and a straight plan so behavior decides as in a
 run. local_map waits for the odometry at the scan's stamp, which takes the extra way base/state ->
 motor_bridge -> odom, so the critical path has five hops, not three. It also records when the ``local_map`` and ``cmd_vel`` answering scan k pass the router (this client
