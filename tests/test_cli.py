@@ -82,3 +82,17 @@ def test_a_crashed_service_is_reported_and_restarted(tmp_path):
     assert any(r.startswith("local_map exited") and "restarting" in r for r in result.restarts), result.restarts
     assert result.success, result.reason
     assert result.collisions == 0
+
+
+def test_a_tool_with_no_router_says_so_without_a_traceback(capsys):
+    """`zenav echo/view/goal` against an endpoint where nothing listens: one line naming the endpoint and
+    what to do, exit 1 (not a zenoh traceback)."""
+    from zenav.cli import main
+    from zenav.testing import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for argv in (["echo", "scan", "--connect", endpoint, "--count", "1"],
+                 ["view", "--connect", endpoint, "--ws-port", str(free_port()), "--duration", "1"]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert f"cannot reach a Zenoh router at {endpoint}" in err and "Traceback" not in err, err

@@ -85,13 +85,23 @@ def test_zenav_view_beside_zenav_up_realtime_streams_the_simulators_scans(tmp_pa
                            "--out", str(tmp_path / "out")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     view = None
     try:
+        import socket
+
+        def router_up():
+            # `zenav up` writes the credentials, then starts its router: a connection means both are there
+            with socket.socket() as sock:
+                return sock.connect_ex(("127.0.0.1", port)) == 0
+        wait_until(router_up, 60.0, "zenav up's router", poll=0.1)
         lines: list[str] = []
         view = subprocess.Popen([sys.executable, "-m", "zenav.cli", "view", "--connect", f"tcp/127.0.0.1:{port}",
                                  "--ws-port", str(ws_port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
         import threading
         threading.Thread(target=lambda: lines.extend(view.stdout), daemon=True).start()
-        wait_until(lambda: any("Foxglove WebSocket on" in ln for ln in lines), 60.0, "zenav view serving")
+        try:
+            wait_until(lambda: any("Foxglove WebSocket on" in ln for ln in lines), 60.0, "zenav view serving")
+        except TimeoutError:
+            raise AssertionError("zenav view did not start serving:\n" + "".join(lines)[-2000:]) from None
         channel, payload = asyncio.run(_get_scan(ws_port, lambda: None))
         name = "sensor_msgs/msg/LaserScan"
         got = generate_dynamic(name, channel["schema"])[name](payload)

@@ -213,8 +213,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     from services.runtime.config import load_config
     from zenav.view import LiveView, attach
 
-    view = LiveView(load_config(args.config, args.set), host=args.host, port=args.ws_port)
     session = _session(args)
+    view = LiveView(load_config(args.config, args.set), host=args.host, port=args.ws_port)
     stop = StopFlag()
     sub = attach(session, Keys(robot_namespace(args.robot)), view)
     print(f"zenav view: Foxglove WebSocket on ws://{args.host}:{view.port} (Open connection in Foxglove; "
@@ -285,12 +285,22 @@ def cmd_credentials(args: argparse.Namespace) -> int:
 
 
 # --- inspection ----------------------------------------------------------------------------------------
+class NoRouter(RuntimeError):
+    """A tool's Zenoh session could not reach any router it was told to connect to."""
+
+
 def _session(args, identity: str = "observer"):
     import zenoh
 
-    from services.runtime.zconfig import zenoh_options
+    from services.runtime.zconfig import DEFAULT_ENDPOINT, zenoh_options
 
-    return zenoh.open(zenoh_options(args, identity=identity).to_config())
+    opts = zenoh_options(args, identity=identity)
+    try:
+        return zenoh.open(opts.to_config())
+    except zenoh.ZError as exc:
+        where = ", ".join(opts.connect or ([DEFAULT_ENDPOINT] if opts.mode == "client" else [])) or "its endpoints"
+        raise NoRouter(f"cannot reach a Zenoh router at {where} (is the stack up? `zenav up` listens on "
+                       f"tcp/127.0.0.1:7447 unless --port; give --connect ENDPOINT): {exc}") from None
 
 
 def cmd_echo(args: argparse.Namespace) -> int:
@@ -612,7 +622,11 @@ def main(argv: list[str] | None = None) -> int:
             parser.parse_args(argv[:2])  # prints the usage error
         return cmd_run(argparse.Namespace(service=argv[1]), argv[2:])
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except NoRouter as exc:
+        print(f"zenav {argv[0]}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
