@@ -96,3 +96,20 @@ def test_a_tool_with_no_router_says_so_without_a_traceback(capsys):
         assert main(argv) == 1
         err = capsys.readouterr().err
         assert f"cannot reach a Zenoh router at {endpoint}" in err and "Traceback" not in err, err
+
+
+def test_estop_with_no_router_still_engages_in_the_journal(capsys):
+    """`zenav estop` when the stack's router is down: the stop is written to this machine's journal (the
+    next motor_bridge starts engaged), not lost with an error; release works the same way."""
+    from schemas import Keys, robot_namespace
+    from services.runtime.state_store import StateStore
+    from zenav.cli import main
+    from zenav.testing import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    store = StateStore(Keys(robot_namespace(None)).robot)
+    assert main(["estop", "--connect", endpoint, "--reason", "test"]) == 0
+    assert "ENGAGED in this machine's e-stop journal" in capsys.readouterr().out
+    assert store.get("estop")["engaged"] is True
+    assert main(["estop", "--release", "--connect", endpoint]) == 0
+    assert store.get("estop")["engaged"] is False

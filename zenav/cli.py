@@ -246,7 +246,9 @@ def cmd_estop(args: argparse.Namespace) -> int:
     key = robot.key(keys.ESTOP_RELEASE if args.release else keys.ESTOP)
     try:
         session = _session(args, identity="operator")
-    except zenoh.ZError as exc:
+    except NoRouter as exc:
+        # No router (the stack is down): the e-stop still takes effect, in the journal the next motor_bridge
+        # starts from.
         from services.runtime.state_store import StateStore
 
         StateStore(robot.robot).put("estop", {"engaged": not args.release, "reason": args.reason, "at": time.time()})
