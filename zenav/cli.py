@@ -214,7 +214,11 @@ def cmd_view(args: argparse.Namespace) -> int:
     from zenav.view import LiveView, attach
 
     session = _session(args)
-    view = LiveView(load_config(args.config, args.set), host=args.host, port=args.ws_port)
+    try:
+        view = LiveView(load_config(args.config, args.set), host=args.host, port=args.ws_port)
+    except BaseException:
+        session.close()
+        raise
     stop = StopFlag()
     sub = attach(session, Keys(robot_namespace(args.robot)), view)
     print(f"zenav view: Foxglove WebSocket on ws://{args.host}:{view.port} (Open connection in Foxglove; "
