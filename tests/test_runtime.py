@@ -127,3 +127,42 @@ def test_a_service_stops_within_two_seconds_even_after_its_router_is_gone(tmp_pa
     code, took = svc.stop()
     assert took < 2.0, svc.log()
     assert code == 0, svc.log()
+
+
+HUNG_SHUTDOWN = """
+import sys, time
+from services.runtime.node import Node
+from services.runtime.zconfig import ZenohOptions
+with Node("test_node", zenoh_opts=ZenohOptions(mode="client", connect=[sys.argv[1]], identity="test")) as node:
+    node.announce()
+    print("ready", flush=True)
+    node.spin()
+    time.sleep(60)          # a shutdown that never finishes (a native call that does not return)
+"""
+
+
+def test_a_shutdown_that_hangs_is_cut_short_with_every_threads_stack_in_the_log(router):
+    """SIGTERM, then the process's own shutdown hangs: it still exits SHUTDOWN_GRACE later, code 1, with
+    the stacks of its threads on stderr (a stop must be certain, and the hang must say where it was)."""
+    import signal
+    import subprocess
+    import sys
+
+    from services.runtime.node import SHUTDOWN_GRACE
+
+    proc = subprocess.Popen([sys.executable, "-c", HUNG_SHUTDOWN, router.endpoint], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=SHUTDOWN_GRACE + 5.0)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read()
+    assert proc.returncode == 1, err
+    assert SHUTDOWN_GRACE - 0.5 <= took <= SHUTDOWN_GRACE + 2.0, took
+    # faulthandler's report names the line it hung on: the sleep, line 9 of the script
+    assert "Timeout (0:00:03)!" in err and 'File "<string>", line 9' in err, err[-2000:]

@@ -18,6 +18,7 @@ closed in ``finally``.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import gc
 import heapq
 import itertools
@@ -45,6 +46,8 @@ log = logging.getLogger("zenav.runtime")
 BAD_MESSAGE_LOG_INTERVAL = 5.0  # s between warnings about bad messages on one key
 DEFAULT_DEPTH = 16              # undelivered messages kept per subscription (oldest dropped beyond)
 SPIN_TICK = 0.1                 # s: longest the main loop sleeps before checking the stop flag
+SHUTDOWN_GRACE = 3.0            # s after SIGTERM/SIGINT: a shutdown still running then dumps every thread's
+                                #   stack to the log and exits (a stop must be certain; ours takes ~0.1 s)
 MSGPACK = zenoh.Encoding("application/msgpack")
 PARENT_ENV = "ZENAV_PARENT_PID"  # set by the launcher: the service ends when that process is gone
 PR_SET_PDEATHSIG = 1            # linux/prctl.h
@@ -167,6 +170,7 @@ class Node:
         self._timers: list[tuple[float, int, float, Callable[[], None]]] = []
         self._timer_ids = itertools.count()
         self._stop = False
+        self._grace_armed = False         # a forced exit is scheduled (a signal asked us to stop)
         self._install_signals = install_signal_handlers
         self._session: zenoh.Session | None = None
         self._entities: list[Any] = []
@@ -222,12 +226,20 @@ class Node:
             for sig, handler in self._old_handlers.items():
                 signal.signal(sig, handler)
             self._old_handlers.clear()
+            if self._grace_armed:             # closed in time: no forced exit (in-process nodes)
+                faulthandler.cancel_dump_traceback_later()
+                self._grace_armed = False
             if self.bad_messages:
                 self.log.info("dropped bad messages: %s", dict(self.bad_messages))
             if self.overflow:
                 self.log.info("dropped old messages (full queue): %s", dict(self.overflow))
 
     def _on_signal(self, signum: int, frame: Any) -> None:
+        if not self._stop:
+            # Whatever the shutdown waits on (a native call that never returns), it must not outlive the
+            # signal: after SHUTDOWN_GRACE the stacks go to the log (stderr) and the process exits (code 1).
+            faulthandler.dump_traceback_later(SHUTDOWN_GRACE, exit=True)
+            self._grace_armed = True
         self._stop = True
 
     def stop(self) -> None:
