@@ -13,19 +13,25 @@ from zenav.testing import free_port
 pytestmark = pytest.mark.integration
 
 
-def test_behavior_killed_mid_run_resumes_its_goal(tmp_path):
-    scen = scenario_mod.load("default")
+def run_killing(service: str, log_dir, wall_limit: float):
+    """The default scenario in lockstep with ``service`` SIGKILLed once 3 s of sim time have passed (the
+    launcher's supervisor restarts it); the run's result, after checking the kill happened."""
     killed = {"at": None}
 
     def progress(truth, state, status, sup):
         if killed["at"] is None and truth is not None and truth.stamp > 3.0:
-            sup.children["behavior"].proc.send_signal(signal.SIGKILL)
+            sup.children[service].proc.send_signal(signal.SIGKILL)
             killed["at"] = truth.stamp
 
-    opts = StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path / "logs", wall_limit=150)
-    result = run_scenario(scen, opts, progress=progress)
-    assert killed["at"] is not None
-    assert any("behavior exited" in r for r in result.restarts), result.restarts
+    opts = StackOptions(mode="lockstep", port=free_port(), log_dir=log_dir, wall_limit=wall_limit)
+    result = run_scenario(scenario_mod.load("default"), opts, progress=progress)
+    assert killed["at"] is not None, "the run ended before the kill"
+    assert any(f"{service} exited" in r for r in result.restarts), result.restarts
+    return result
+
+
+def test_behavior_killed_mid_run_resumes_its_goal(tmp_path):
+    result = run_killing("behavior", tmp_path / "logs", 150)
     assert result.collisions == 0
     assert result.success, result.reason
     log = (tmp_path / "logs" / "behavior.log").read_text()
@@ -35,18 +41,7 @@ def test_behavior_killed_mid_run_resumes_its_goal(tmp_path):
 def test_sensor_sim_killed_mid_run_is_a_failed_run_with_its_reason(tmp_path):
     """The simulator SIGKILLed: the supervisor restarts it, its world starts again at t = 0 and the
     launcher ends the run FAILED with the reason, never as a success (no contact either)."""
-    scen = scenario_mod.load("default")
-    killed = {"at": None}
-
-    def progress(truth, state, status, sup):
-        if killed["at"] is None and truth is not None and truth.stamp > 3.0:
-            sup.children["sensor_sim"].proc.send_signal(signal.SIGKILL)
-            killed["at"] = truth.stamp
-
-    opts = StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path / "logs", wall_limit=120)
-    result = run_scenario(scen, opts, progress=progress)
-    assert killed["at"] is not None
-    assert any("sensor_sim exited" in r for r in result.restarts), result.restarts
+    result = run_killing("sensor_sim", tmp_path / "logs", 120)
     assert not result.success
     assert "the simulator restarted" in result.reason, result.reason
     assert result.collisions == 0
