@@ -263,12 +263,20 @@ def test_the_full_stack_reaches_the_goal_with_the_localizer_and_no_truth_pose(tm
     assert "state tracking" in log
 
 
+def no_return_scan(stamp: float):
+    """A scan in which no beam returns: the filter does not update on it, the pose follows odometry."""
+    from schemas import LaserScan
+
+    return LaserScan(stamp=stamp, angle_min=-2.0, angle_increment=4.0 / 49, range_min=0.02, range_max=5.6,
+                     ranges=np.full(50, np.nan, np.float32))
+
+
 def test_the_service_takes_zenav_pose_and_publishes_pose_map_odom_and_status(router, probe, tmp_path):
     import subprocess
     import sys
 
     from navlib.mapio import save_map_yaml
-    from schemas import LaserScan, LocalizerStatus, MapOdom, Odometry, Pose, Pose2D, keys
+    from schemas import LocalizerStatus, MapOdom, Odometry, Pose, Pose2D, keys
     from zenav.testing import ServiceProcess
 
     map_yaml = save_map_yaml(small_room(), tmp_path / "room.yaml")
@@ -285,8 +293,7 @@ def test_the_service_takes_zenav_pose_and_publishes_pose_map_odom_and_status(rou
         def send_scan(odom_x: float = 0.0):
             # odometry, then a scan with no returns: no filter update, the pose follows odometry
             probe.put(keys.ODOM, Odometry(stamp=stamp[0], pose=Pose(x=odom_x, y=0.0, yaw=0.0)))
-            probe.put(keys.SCAN, LaserScan(stamp=stamp[0], angle_min=-2.0, angle_increment=4.0 / 49, range_min=0.02,
-                                           range_max=5.6, ranges=np.full(50, np.nan, np.float32)))
+            probe.put(keys.SCAN, no_return_scan(stamp[0]))
             stamp[0] += 0.1
             return probe.got(keys.POSE)
 

@@ -202,11 +202,9 @@ def test_zenav_up_ros2_joins_a_ros_router_for_the_whole_run(tmp_path):
 def test_rviz_initialpose_sets_the_localizers_estimate(tmp_path):
     """RViz's 2D Pose Estimate from the ROS side (a PoseWithCovarianceStamped on /initialpose) reaches the
     localizer through the bridge: its first pose is the one given, its spread the covariance's."""
-    import numpy as np
-
     from navlib.mapio import save_map_yaml
-    from schemas import LaserScan, Odometry
-    from test_localizer import small_room
+    from schemas import Odometry
+    from test_localizer import no_return_scan, small_room
 
     map_yaml = save_map_yaml(small_room(), tmp_path / "room.yaml")
     name = "geometry_msgs/msg/PoseWithCovarianceStamped"
@@ -235,8 +233,7 @@ def test_rviz_initialpose_sets_the_localizers_estimate(tmp_path):
                 if not probe.got(keys.POSE):   # RViz sends once; a user clicks again if nothing happened
                     pub.put(cdr, attachment=rmw.Attachment(int(stamp[0] * 10), 0, bytes(range(16))).encode())
                 probe.put(keys.ODOM, Odometry(stamp=stamp[0], pose=Pose()))
-                probe.put(keys.SCAN, LaserScan(stamp=stamp[0], angle_min=-2.0, angle_increment=4.0 / 49,
-                                               range_min=0.02, range_max=5.6, ranges=np.full(50, np.nan, np.float32)))
+                probe.put(keys.SCAN, no_return_scan(stamp[0]))
                 stamp[0] += 0.1
                 return probe.got(keys.POSE)
 

@@ -241,6 +241,13 @@ def cmd_run(args: argparse.Namespace, rest: list[str]) -> int:
 
 
 # --- safety --------------------------------------------------------------------------------------------
+def _journal_estop(robot, args: argparse.Namespace) -> None:
+    """The e-stop state in this machine's journal, which the next motor_bridge starts from."""
+    from services.runtime.state_store import StateStore
+
+    StateStore(robot.robot).put("estop", {"engaged": not args.release, "reason": args.reason, "at": time.time()})
+
+
 def cmd_estop(args: argparse.Namespace) -> int:
     import zenoh
 
@@ -253,9 +260,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
     except NoRouter as exc:
         # No router (the stack is down): the e-stop still takes effect, in the journal the next motor_bridge
         # starts from.
-        from services.runtime.state_store import StateStore
-
-        StateStore(robot.robot).put("estop", {"engaged": not args.release, "reason": args.reason, "at": time.time()})
+        _journal_estop(robot, args)
         print(f"{'released' if args.release else 'ENGAGED'} in this machine's e-stop journal (no router: {exc})")
         return 0
     try:
@@ -269,10 +274,7 @@ def cmd_estop(args: argparse.Namespace) -> int:
         if not listening:
             # No motor_bridge running: its journal on this machine is the state; write it directly (the
             # next motor_bridge starts from it).
-            from services.runtime.state_store import StateStore
-
-            StateStore(robot.robot).put("estop", {"engaged": not args.release, "reason": args.reason,
-                                                  "at": time.time()})
+            _journal_estop(robot, args)
             note = " (no motor_bridge listening: written to this machine's e-stop journal)"
         print(f"{'released' if args.release else 'ENGAGED'} on {key}{note}")
         pub.undeclare()
