@@ -428,18 +428,28 @@ def test_behavior_cores_have_no_side_effects():
 JACKAL = [(0.254, 0.215), (-0.254, 0.215), (-0.254, -0.215), (0.254, -0.215)]     # 0.508 x 0.430 m
 
 
-@pytest.mark.parametrize("slot, accepted", [(0.70, False), (0.80, True)])
-def test_a_rectangular_footprint_passes_only_doors_wider_than_its_turning_circle(slot, accepted):
-    """Jackal-sized box: circumscribed radius 0.333 m, so a 0.7 m door (0.6 m for the 0.5 m circle is
-    fine) is too narrow and a 0.8 m one passes, with every point farther than radius + min_margin."""
-    robot = ROBOT.model_copy(update={"footprint": JACKAL})
+@pytest.mark.parametrize("slot, heading, accepted", [(0.56, 15.0, False), (0.62, 15.0, True), (0.62, 0.0, True),
+                                                     (0.62, 90.0, False), (0.74, 90.0, True)])
+def test_a_rectangular_footprint_passes_doors_its_width_fits_at_the_passage_heading(slot, heading, accepted):
+    """Jackal-sized box, 0.430 m wide, circumscribed radius 0.333 m: held to the width it sweeps with its
+    heading within ``passage_heading`` of the path (15 deg: 0.273 m each side, so doors from 0.59 m pass)
+    and not to its turning circle (0.71 m); at 90 deg the circle is back. Every point of the chosen path
+    stays farther than lateral_radius + min_margin."""
+    robot = ROBOT.model_copy(update={"footprint": JACKAL, "passage_heading": heading})
     assert robot.radius == pytest.approx(math.hypot(0.254, 0.215))
+    assert robot.lateral_radius == pytest.approx(
+        robot.radius if heading == 90.0 else 0.215 * math.cos(math.radians(heading)) + 0.254 * math.sin(math.radians(heading)))
     pts = dead_end(slot)
     res = free_space_tracking(pts, 0.0, None, B, robot, CELL)
     through = res.feasible and abs(res.gaps[res.chosen][1]) < 0.1 and abs(res.gaps[res.chosen][0] - 1.5) < 0.2
     assert through == accepted
     if accepted:
-        assert clearance_of(res.path, pts) >= robot.radius + B.min_margin - SLACK
+        assert clearance_of(res.path, pts) >= robot.lateral_radius + B.min_margin - SLACK
+
+
+def test_a_circle_is_held_to_its_radius_whatever_the_passage_heading():
+    robot = ROBOT.model_copy(update={"passage_heading": 45.0})
+    assert robot.lateral_radius == robot.radius == ROBOT.radius
 
 
 def test_the_front_strip_is_the_footprints_width():

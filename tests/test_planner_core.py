@@ -237,6 +237,30 @@ def test_the_papers_narrowest_passage_passes_and_a_narrower_one_does_not(resolut
     assert core_for(door(0.45)).plan((1, 2), (7, 2), now=0.0).status == "no_path"
 
 
+def door_grid(width: float, resolution: float = 0.05) -> OccupancyGrid:
+    top = 2.0 + width / 2
+    return Scenario.model_validate({
+        "name": f"door_{width}",
+        "world": {"bounds": [0, 0, 8, 4], "walls": [
+            {"from": [4, 0], "to": [4, 2.0 - width / 2 - 0.05]},
+            {"from": [4, top + 0.05], "to": [4, 4]}]},
+        "robot": {"start": [1, 2, 0]}, "goal": {"pose": [7, 2, 0]}}).planner_grid(resolution)
+
+
+@pytest.mark.parametrize("heading, width, passes", [(15.0, 0.62, True), (15.0, 0.52, False), (90.0, 0.62, False)])
+def test_a_footprint_robot_is_blocked_by_the_width_it_sweeps_not_its_turning_circle(heading, width, passes):
+    """Jackal-sized box (0.430 m wide, circumscribed radius 0.333 m): a 0.62 m door passes with its
+    heading within 15 deg of the path (half-sweep 0.273 m); 0.52 m does not; held to the circumscribed
+    circle (passage_heading 90) 0.62 m does not either. The path keeps lateral_radius from the walls."""
+    robot = CFG.robot.model_copy(update={"footprint": [(0.254, 0.215), (-0.254, 0.215), (-0.254, -0.215),
+                                                       (0.254, -0.215)], "passage_heading": heading})
+    grid = door_grid(width)
+    result = PlannerCore(grid, CFG.planner, robot).plan((1, 2), (7, 2), now=0.0)
+    assert result.ok == passes, result.message
+    if passes:
+        assert min_clearance_along(grid, result.poses) >= robot.lateral_radius - 1e-9
+
+
 def test_paths_keep_away_from_walls_where_there_is_room():
     # Start and goal 0.35 m from the bottom wall of a 3 m wide hall: the straight line between them is
     # collision-free but hugs the wall; the distance cost pulls the path out into the hall.

@@ -4,7 +4,8 @@ has seen (no Zenoh, no clock).
 
 Costs (an inflation layer, as Nav2 users know it). ``clearance`` is the distance from a cell's centre to
 the nearest obstacle cell's edge (centre distance minus half a cell). A cell is *blocked* when its
-clearance is below ``robot radius + inflation_margin``; otherwise a step into it costs its length times
+clearance is below ``robot.lateral_radius + inflation_margin`` (the radius of a circular robot; for a
+footprint, half the width it sweeps along a path); otherwise a step into it costs its length times
 ``1 + cost_weight * ramp``, where ``ramp`` falls linearly from 1 at the blocked edge to 0 at
 ``cost_distance`` from the obstacle. So paths keep off walls where there is room and still pass doors.
 Unknown cells are walls unless ``allow_unknown``; then they cost as much as a cell at the blocked edge,
@@ -128,7 +129,10 @@ class GridPlanner:
         self.cfg = planner_cfg
         self.res = float(grid.resolution)
         self.robot_radius = float(robot_cfg.radius)
-        self.inflation = self.robot_radius + float(planner_cfg.inflation_margin)
+        # blocked: closer than half the width the robot sweeps along its path (robot.lateral_radius; the
+        # radius of a circle), as Nav2's planners block the inscribed radius and leave the circumscribed
+        # band to the costs: a footprint robot gets the passages it fits through aligned
+        self.inflation = float(robot_cfg.lateral_radius) + float(planner_cfg.inflation_margin)
         # A start up to one robot diameter inside blocked cells is moved out (localization noise, a robot
         # pressed against a wall); deeper than that the pose or the map is wrong.
         self.start_escape = float(robot_cfg.diameter)

@@ -42,6 +42,9 @@ class RobotConfig(_Section):
     profile: str = "paper"
     wheel_radius: float = Pos       # m, nominal (what odometry assumes)
     track: float = Pos              # m between the wheels' contact lines, nominal
+    # deg of misalignment with the direction of travel a footprint is allowed in a passage (ours; see
+    # ``lateral_radius``); no effect on a circle
+    passage_heading: float = Field(ge=0, le=90, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _footprint_ok(self):
@@ -68,6 +71,30 @@ class RobotConfig(_Section):
             t = max(0.0, min(1.0, -(ax * dx + ay * dy) / (dx * dx + dy * dy or 1.0)))
             best = min(best, math.hypot(ax + t * dx, ay + t * dy))
         return float(best)
+
+    @property
+    def lateral_radius(self) -> float:
+        """Half the width the robot sweeps driving along a line while its heading stays within
+        ``passage_heading`` of the line: the largest distance of a footprint vertex from the line over
+        those headings (the circle's radius for a circle; never above the circumscribed radius). What a
+        path must keep from every point: a passage narrower than twice this is too narrow for the robot,
+        one wider is passable aligned with it even where it is narrower than the circumscribed circle.
+        Turning on the spot needs the circumscribed radius, which the collision monitor checks."""
+        if not self.footprint:
+            return self.diameter / 2.0
+        a = math.radians(self.passage_heading)
+        # |y cos(t) - x sin(t)| over t in [-a, a] peaks at an end of the range (a sinusoid of t with at
+        # most one peak per half turn) or at the sinusoid's own peak inside the range (then the radius)
+        best = 0.0
+        for x, y in self.footprint:
+            r, phase = math.hypot(x, y), math.atan2(y, x)
+            for t in (-a, a):
+                best = max(best, abs(y * math.cos(t) - x * math.sin(t)))
+            for peak in (phase - math.pi / 2, phase + math.pi / 2):
+                peak = math.atan2(math.sin(peak), math.cos(peak))
+                if -a <= peak <= a:
+                    best = max(best, r)
+        return float(min(best, self.radius))
 
     def footprint_polygon(self, segments: int = 16) -> list[tuple[float, float]]:
         """The footprint as a polygon; a circle becomes a regular ``segments``-gon around it."""

@@ -14,6 +14,9 @@ robot:
                               #   turtlebot3, custom (docs/scenarios.md lists the figures and sources)
   wheel_radius: 0.0975        # m; the Pioneer's 195 mm wheels (Pioneer 3-DX datasheet)
   track: 0.357                # m; 2 / DiffConvFactor (0.0056, ARIA's p3dx parameters)
+  passage_heading: 15.0       # deg a footprint robot's heading may stray from its path in a passage (ours):
+                              #   paths keep robot.lateral_radius from points, not the circumscribed radius;
+                              #   the Jackal then needs 0.59 m, not 0.71 m (no effect on a circle)
 
 motor_bridge:
   watchdog: 0.2               # s without cmd_vel (motor_bridge's receive clock; the base's time in

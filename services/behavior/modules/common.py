@@ -121,7 +121,15 @@ def strip_width(cfg: BehaviorConfig, robot: RobotConfig) -> float:
 
 
 def clearances(cfg: BehaviorConfig, robot: RobotConfig) -> tuple[float, float]:
-    """(preferred, minimum) distance from the robot's centre to any point along a path. ``robot.radius``
-    is the footprint's circumscribed radius (the circle for an empty footprint): a polygon robot is kept
-    clear by the circle it sweeps turning on the spot, so every clearance holds at any heading."""
-    return robot.radius + cfg.safety_margin, robot.radius + cfg.min_margin
+    """(preferred, minimum) distance from the robot's centre to any point along a path: the robot's
+    ``lateral_radius`` (half the width it sweeps along a line, its heading within ``passage_heading`` of
+    it; the radius of a circle) plus ``safety_margin`` / ``min_margin``. A polygon robot is thus held to
+    its width, not to its circumscribed circle (issue 11, item 5: a Jackal passes 0.59 m, not 0.71 m)."""
+    return robot.lateral_radius + cfg.safety_margin, robot.lateral_radius + cfg.min_margin
+
+
+def cluster_distance(cfg: BehaviorConfig, robot: RobotConfig) -> float:
+    """Points closer than this share an FSTM cluster: ``cluster_distance``, or twice the minimum
+    clearance when that is larger (a robot wider than the configured figure), so no gap too narrow for
+    the robot is offered."""
+    return max(cfg.cluster_distance, 2.0 * clearances(cfg, robot)[1])

@@ -9,8 +9,9 @@ deg``, so the paper's ``|theta_i - 90|`` is ``|theta_base_i|`` here):
 2. **Clustering by distance** (Fig. 4c): walking the bins counter-clockwise, consecutive points closer
    than ``cluster_distance`` belong to one cluster. A new cluster starts where they are farther apart,
    or where the free bearings between them span half a turn or more (open space around the robot).
-   ``cluster_distance`` is the robot's diameter plus twice ``min_margin``: the robot could not pass
-   between points closer than that, so no gap narrower than the robot can appear.
+   ``cluster_distance`` is the robot's diameter plus twice ``min_margin`` (for a footprint robot, twice
+   its minimum clearance if that is more: ``common.cluster_distance``): the robot could not pass between
+   points closer than that, so no gap narrower than the robot can appear.
 3. **Gaps** (Fig. 4d): between the end ``p`` of cluster i and the start ``q`` of cluster i+1 lies gap i.
    Its robot-centred position G_i = (x_i, y_i, theta_i) (Eq. 1) is the middle of ``p``-``q``. A gap wider
    than ``wide_gap`` (or spanning half a turn) is an open region rather than a passage: it offers its
@@ -40,7 +41,7 @@ import numpy as np
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
-from .common import EPS, clearances
+from .common import EPS, clearances, cluster_distance
 
 _TWO_PI = 2.0 * math.pi
 SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
@@ -96,7 +97,7 @@ def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: Ro
     xy, breaks = kernels.gap_positions(
         np.ascontiguousarray(pts[:, 0], dtype=np.float64), np.ascontiguousarray(pts[:, 1], dtype=np.float64),
         hist.bearing, hist.rng, hist.bins, int(cfg.histogram_bins), float(theta_goal),
-        float(cfg.cluster_distance), float(cfg.wide_gap), float(preferred + cfg.min_margin))
+        float(cluster_distance(cfg, robot)), float(cfg.wide_gap), float(preferred + cfg.min_margin))
     if len(xy) == 0:
         return np.empty((0, 3)), max(1, breaks)
     theta = np.arctan2(xy[:, 1], xy[:, 0])
@@ -148,7 +149,8 @@ def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotCon
     preferred, minimum = clearances(cfg, robot)
     status, bends, path, info = kernels.adjust_path(
         float(goal[0]), float(goal[1]), pset.x, pset.y, pset.r, float(preferred), float(minimum),
-        float(robot.radius), 2.0 * float(robot.radius), float(cfg.cluster_distance), int(cfg.adjust_iterations))
+        float(robot.lateral_radius), 2.0 * float(robot.lateral_radius), float(cluster_distance(cfg, robot)),
+        int(cfg.adjust_iterations))
     if status == kernels.OK:
         return path, bends, ""
     return None, bends, _FAILURES[status](info, cfg.adjust_iterations)
