@@ -463,11 +463,18 @@ def test_the_front_strip_is_the_footprints_width():
 
 
 def test_the_clearance_law_slows_the_robot_where_it_is_tight():
+    """From max_linear at clearance_full down to clearance_speed (m/s) at clearance_stop, linear between;
+    a robot no faster than clearance_speed is not slowed (the paper robot at the defaults), a 2 m/s one
+    is slowed to it."""
     from services.behavior.modules.common import drive_to
-    law = B.model_copy(update={"clearance_floor": 0.4})
+    law = B.model_copy(update={"clearance_speed": 0.2})
     free = drive_to((1.0, 0.0), 5.0, 1.0, law, ROBOT).linear
     assert free == pytest.approx(ROBOT.max_linear)
-    assert drive_to((1.0, 0.0), 5.0, law.clearance_stop, law, ROBOT).linear == pytest.approx(0.4 * free)
+    assert drive_to((1.0, 0.0), 5.0, law.clearance_stop, law, ROBOT).linear == pytest.approx(0.2)
     half = (law.clearance_stop + law.clearance_full) / 2
-    assert drive_to((1.0, 0.0), 5.0, half, law, ROBOT).linear == pytest.approx(0.7 * free)
-    assert drive_to((1.0, 0.0), 5.0, 0.0, B, ROBOT).linear == pytest.approx(free * B.clearance_floor)
+    assert drive_to((1.0, 0.0), 5.0, half, law, ROBOT).linear == pytest.approx((0.2 + free) / 2)
+    assert B.clearance_speed >= ROBOT.max_linear
+    assert drive_to((1.0, 0.0), 5.0, 0.0, B, ROBOT).linear == pytest.approx(free)
+    fast = ROBOT.model_copy(update={"max_linear": 2.0})
+    assert drive_to((1.0, 0.0), 5.0, 0.0, B, fast).linear == pytest.approx(B.clearance_speed)
+    assert drive_to((1.0, 0.0), 5.0, B.clearance_full, B, fast).linear == pytest.approx(2.0)

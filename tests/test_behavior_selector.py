@@ -201,6 +201,31 @@ def test_a_stall_runs_the_recovery_steps_then_fails_the_goal_before_the_time_lim
     assert ds[-1].nav_state == NavState.FAILED and (ds[-1].linear, ds[-1].angular) == (0.0, 0.0)
 
 
+JACKAL_BOX = [(0.254, 0.215), (-0.254, 0.215), (-0.254, -0.215), (0.254, -0.215)]
+
+
+@pytest.mark.parametrize("side, turns", [(0.30, False), (0.40, True)])
+def test_a_footprint_robot_turns_on_the_spot_only_with_room_for_its_corners(side, turns):
+    """Stuck on a clear path beside a post: the Jackal-sized box (corners 0.333 m from its centre) skips
+    the recovery turn when the post is 0.30 m to its side and replans at once (PRM at progress_time, not
+    at twice it); with the post 0.40 m away it turns. The skipped step shortens the sequence by one
+    progress_time, and the reason says how long it was."""
+    robot = CFG.robot.model_copy(update={"footprint": JACKAL_BOX})
+    core = BehaviorCore(CFG.model_copy(update={"robot": robot}), replanner=FakePlanner(None))
+    core.set_goal((5.0, 0.0, 0.0), 0.3, "g")
+    post = box(-0.05, side, 0.05, side + 0.1)
+    dt = 0.5
+    ds = steps(core, (0.0, 0.0, 0.0), post, int(4 * B.progress_time / dt) + 4, dt=dt)
+    turning = [k for k, d in enumerate(ds) if "recovery: turning" in d.reason]
+    prm = [k for k, d in enumerate(ds) if d.module == Module.PRM]
+    assert bool(turning) == turns
+    assert prm[0] * dt == pytest.approx((2 if turns else 1) * B.progress_time, abs=dt)
+    failed = [k for k, d in enumerate(ds) if d.nav_state == NavState.FAILED]
+    windows = 4 if turns else 3
+    assert failed and failed[0] * dt == pytest.approx(windows * B.progress_time, abs=dt)
+    assert f"for {windows * B.progress_time:.0f} s" in ds[failed[0]].reason
+
+
 def test_waiting_does_not_turn_on_the_spot():
     core = BehaviorCore(CFG, replanner=FakePlanner(None))
     core.set_goal((2.0, 5.0, 0.0), 0.3, "g")

@@ -20,7 +20,8 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import STOP, Command, drive_to, finite_points, strip_width, front_distance, nearest_clearance, warm_up, wrap
+from .modules.common import (STOP, Command, drive_to, finite_points, front_distance, nearest_clearance, room_to_turn,
+                             strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -69,6 +70,7 @@ class BehaviorCore(GoalHolder):
                                         self.b.oscillation_factor)
         self.progress = ProgressMonitor(self.b.progress_time, self.b.progress_distance)
         self._recovery = 0                            # recovery steps taken since the last progress
+        self._stalled_since = -math.inf               # stamp of the last progress before this stall
         self._progress_path: PlanTracker | None = None  # the path the progress monitor measures along
         self._rotate_until = -math.inf
         self._theta_prev_map: float | None = None     # FSTM's theta_{t-1}, map frame (survives turning)
@@ -138,7 +140,7 @@ class BehaviorCore(GoalHolder):
         if self.module == Module.WM and triggered and not (fstm is not None and fstm.feasible) \
                 and self._wait is not None and self._wait.retry_due(stamp, self.b):
             detour = self._replan(stamp, pose, pts)
-        stalled = self._progress(stamp, (gtm.distance_left, to_goal), tracker)
+        stalled = self._progress(stamp, (gtm.distance_left, to_goal), tracker, pts)
         obs = Observation(triggered=triggered, gap=fstm is not None and fstm.feasible, narrow=cfm is not None,
                           replan_failed=self._replan_failed, detour=detour, stalled=stalled)
         return gtm, fstm, cfm, obs, self._why(gtm, fstm, cfm, front, ahead and not gtm.blocked, triggered)
@@ -201,6 +203,8 @@ class BehaviorCore(GoalHolder):
             return self._terminal(previous, front, pose)
         target = self._target(gtm, fstm, cfm)
         clearance = nearest_clearance(pts, self.robot.radius)
+        if stamp < self._rotate_until and not room_to_turn(pts, self.b, self.robot):
+            self._rotate_until = -math.inf             # a corner would touch what came into reach: stop turning
         if stamp < self._rotate_until:                 # recovery: turn on the spot to look around
             command = Command(0.0, self.robot.max_angular * self.b.recovery_turn_rate)
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
@@ -218,7 +222,7 @@ class BehaviorCore(GoalHolder):
                         path=fstm.path if fstm is not None and self.module in (Module.FSTM, Module.CFM) else None)
 
     # --- helpers ---------------------------------------------------------------------------------------
-    def _progress(self, stamp: float, left: tuple[float, float], path: PlanTracker) -> bool:
+    def _progress(self, stamp: float, left: tuple[float, float], path: PlanTracker, pts: np.ndarray) -> bool:
         """The progress monitor's recovery: each ``progress_time`` without ``progress_distance`` of
         progress takes the next step (turn on the spot, replan (PRM), wait (WM)); one more fails the goal.
 
@@ -226,7 +230,8 @@ class BehaviorCore(GoalHolder):
         projection (plus its offset from it), so a corridor that leads away from the goal first (a maze, a
         loop track) is progress; or the straight line to the goal, so going round obstacles off the path
         (FSTM in a crowd) is too. A new path (a replan, PRM's detour) is measured from where the robot
-        stands on it; the clock runs on."""
+        stands on it; the clock runs on. A footprint robot with a point inside its turning circle skips the
+        turn (``room_to_turn``: a corner would touch it) and replans at once."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
@@ -236,16 +241,21 @@ class BehaviorCore(GoalHolder):
         if not self.progress.stalled(stamp):
             return False
         self.progress.restart(stamp, left)
+        if self._recovery == 0:
+            self._stalled_since = stamp - self.b.progress_time
         self._recovery += 1
         steps = ("rotate", "replan", "replan or wait")
         if self._recovery > len(steps):
-            self.fail(f"no progress toward the goal for {self._recovery * self.b.progress_time:.0f} s "
+            self.fail(f"no progress toward the goal for {stamp - self._stalled_since:.0f} s "
                       f"(recovery tried: {', '.join(steps)}); {left[0]:.2f} m left")
             return False
         if steps[self._recovery - 1] == "rotate":
-            if self.module != Module.WM:               # WM is waiting for the obstacle to move: it does not turn
+            if self.module == Module.WM:               # WM is waiting for the obstacle to move: it does not turn
+                return False
+            if room_to_turn(pts, self.b, self.robot):
                 self._rotate_until = stamp + self.b.recovery_turn_time
-            return False
+                return False
+            self._recovery += 1                        # no room to turn: the next step (replan) now
         return self.module in (Module.GTM, Module.FSTM, Module.CFM, Module.PRM)
 
     def _theta_prev(self, pose: tuple[float, float, float]) -> float | None:

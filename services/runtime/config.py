@@ -165,7 +165,7 @@ class BehaviorConfig(_Section):
     cfm_on_path: bool
     clearance_stop: float = NonNeg
     clearance_full: float = Pos
-    clearance_floor: float = Field(ge=0, le=1)
+    clearance_speed: float = NonNeg
     oscillation_switches: int = Field(ge=1)
     oscillation_window: float = Pos
     oscillation_factor: int = Field(ge=1)

@@ -96,10 +96,11 @@ behavior:
   clearance_stop: 0.0         # m of edge clearance to the nearest point ahead at which v falls to the floor
   clearance_full: 0.25        # m of edge clearance beyond which that point does not slow the robot (ours:
                               #   half a diameter; BARN train)
-  clearance_floor: 1.0        # fraction of max_linear kept at clearance_stop; 1.0 = the clearance law is off:
-                              #   at 0.4 it lifted 7c's least clearance from 0.029 to 0.057 m under ideal
-                              #   but under realistic made 7c slower (74 s against 53 s) and closer (0.031
-                              #   against 0.074 m); docs/behavior.md, section 3
+  clearance_speed: 0.5        # m/s kept at clearance_stop (ours): 5 cm per 10 Hz cycle, the least clearance
+                              #   the behavior issue asks for. At or above max_linear the law does nothing: the
+                              #   paper robot (0.5 m/s) is untouched (a floor of 0.2 m/s made 7c slower and no
+                              #   safer under realistic); the 2 m/s Jackal slows to it (BARN train: a collision
+                              #   fewer in 50 worlds; docs/behavior.md, section 3)
   oscillation_switches: 6     # more module switches than this within oscillation_window is an oscillation
   oscillation_window: 10.0    # s (by stamps)
   oscillation_factor: 3       # the debounce is multiplied by this while oscillating
@@ -189,7 +190,8 @@ eband:
 
 planner:
   resolution: 0.05            # m per cell of the planner's grid for primitive worlds
-  inflation_margin: 0.0       # m added to the robot radius: cells nearer than that are blocked. 0, because
+  inflation_margin: 0.0       # m added to robot.lateral_radius (a circle's radius; a footprint's half-sweep
+                              # along its path): cells nearer than that are blocked. 0, because
                               # a 0.6 m door (the paper's narrowest passage) leaves its best cell centre
                               # only 0.25 m from a wall at 0.1 m cells (MRPB office01add): any hard margin
                               # closes it. The distance cost below keeps paths off walls instead.
@@ -203,8 +205,9 @@ planner:
                               # one Dijkstra over the map at startup (about 0.3 s per MRPB map, all 8)
   learn_from_local_map: false # mark what the laser saw occupied (local_map + pose) into a learned layer, so
                               # replans avoid it (BARN: the planner starts with `map: none`)
-  learned_memory: 60.0        # s a learned cell stays a wall after it was last seen (ours: longer than a
-                              # BARN run's stall, shorter than a run)
+  learned_memory: 10.0        # s a learned cell stays a wall after it was last seen (ours, BARN train: with
+                              # pose from drifting odometry older cells lie off their obstacles and close
+                              # passages; 60 s ended 3 of 50 train worlds in "no path", 10 s none)
 
 sim:
   physics_rate: 50.0          # Hz; integration and collision checks of the virtual base

@@ -98,15 +98,17 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
     ``slow_distance``, linear between: the time to collision straight ahead stays about
     ``slow_distance / max_linear``), w toward the (sub)goal. Large heading errors turn on the spot;
     v also falls with cos(heading error) so the robot does not sweep wide arcs, and with the edge
-    ``clearance`` to the nearest point ahead (ours): from full at ``clearance_full`` to
-    ``clearance_floor`` of it at ``clearance_stop``, so the robot slows where it is tight."""
+    ``clearance`` to the nearest point ahead (ours): from ``max_linear`` at ``clearance_full`` to
+    ``clearance_speed`` at ``clearance_stop``, so a fast robot slows where it is tight (a robot no faster
+    than ``clearance_speed`` is not slowed)."""
     err = math.atan2(float(target[1]), float(target[0]))
     w = max(-robot.max_angular, min(robot.max_angular, cfg.heading_gain * err))
     if abs(err) > cfg.turn_in_place:
         return Command(0.0, w)
     scale = (front - cfg.stop_distance) / (cfg.slow_distance - cfg.stop_distance)
     tight = (clearance - cfg.clearance_stop) / (cfg.clearance_full - cfg.clearance_stop)
-    tight = cfg.clearance_floor + (1.0 - cfg.clearance_floor) * max(0.0, min(1.0, tight))
+    floor = min(1.0, cfg.clearance_speed / robot.max_linear)
+    tight = floor + (1.0 - floor) * max(0.0, min(1.0, tight))
     v = robot.max_linear * max(0.0, min(1.0, scale)) * max(0.0, math.cos(err)) * tight
     return Command(max(robot.min_linear, min(robot.max_linear, v)), w)
 
@@ -126,6 +128,15 @@ def clearances(cfg: BehaviorConfig, robot: RobotConfig) -> tuple[float, float]:
     it; the radius of a circle) plus ``safety_margin`` / ``min_margin``. A polygon robot is thus held to
     its width, not to its circumscribed circle (issue 11, item 5: a Jackal passes 0.59 m, not 0.71 m)."""
     return robot.lateral_radius + cfg.safety_margin, robot.lateral_radius + cfg.min_margin
+
+
+def room_to_turn(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -> bool:
+    """Whether the robot can turn on the spot: no point closer than its circumscribed radius +
+    ``min_margin`` (a polygon's corners sweep that circle). A circle always can: turning sweeps nothing
+    it does not already cover."""
+    if not robot.footprint or len(points) == 0:
+        return True
+    return float(np.hypot(points[:, 0], points[:, 1]).min()) >= robot.radius + cfg.min_margin
 
 
 def cluster_distance(cfg: BehaviorConfig, robot: RobotConfig) -> float:
