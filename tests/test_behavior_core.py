@@ -478,3 +478,36 @@ def test_the_clearance_law_slows_the_robot_where_it_is_tight():
     fast = ROBOT.model_copy(update={"max_linear": 2.0})
     assert drive_to((1.0, 0.0), 5.0, 0.0, B, fast).linear == pytest.approx(B.clearance_speed)
     assert drive_to((1.0, 0.0), 5.0, B.clearance_full, B, fast).linear == pytest.approx(2.0)
+
+def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
+    """Jackal-sized box (corners 0.333 m out): a post at (-0.30, -0.10), inside the turning circle behind
+    its right rear corner, blocks turning clockwise (that corner swings into it) but not anticlockwise;
+    posts on both sides block both ways; a circle, or a post beyond the corners, changes nothing."""
+    from services.behavior.modules.common import safe_turn
+    robot = ROBOT.model_copy(update={"footprint": JACKAL})
+    post = np.array([[-0.30, -0.10]])
+    assert safe_turn(post, -2.0, B, robot) == 2.0
+    assert safe_turn(post, 2.0, B, robot) == 2.0
+    both = np.array([[-0.30, -0.10], [0.30, -0.10]])
+    assert safe_turn(both, 2.0, B, robot) == 0.0 and safe_turn(both, -2.0, B, robot) == 0.0
+    assert safe_turn(post, -2.0, B, ROBOT) == -2.0
+    assert safe_turn(np.array([[-0.36, -0.10]]), -2.0, B, robot) == -2.0
+    assert safe_turn(post, -2.0, B.model_copy(update={"turn_check": 0.05}), robot) == -2.0
+
+
+def test_a_footprint_that_cannot_turn_on_the_spot_stops_instead():
+    """The goal to the right, posts 0.31 m out to the left at 25 and 155 deg (off the path): turning
+    right would swing the Jackal-sized box's front-left corner (40 deg, 0.333 m) into one, turning left its
+    rear-left corner (140 deg) into the other. It does not spin: it stops and says why; the 0.5 m circle
+    turns as before."""
+    robot = ROBOT.model_copy(update={"footprint": JACKAL})
+    posts = np.array([[0.31 * math.cos(math.radians(a)), 0.31 * math.sin(math.radians(a))] for a in (25, 155)])
+    core = BehaviorCore(CFG.model_copy(update={"robot": robot}))
+    core.set_goal((0.0, -3.0, 0.0), 0.3, "right")
+    d = core.step(0.0, (0.0, 0.0, 0.0), posts, CELL)
+    assert d.module == Module.GTM, d.reason
+    assert (d.linear, d.angular) == (0.0, 0.0) and "no room to turn on the spot" in d.reason
+    core = BehaviorCore(CFG)
+    core.set_goal((0.0, -3.0, 0.0), 0.3, "right")
+    d = core.step(0.0, (0.0, 0.0, 0.0), posts * (0.26 / 0.31), CELL)
+    assert d.module == Module.GTM and d.linear == 0.0 and d.angular < 0.0

@@ -204,18 +204,19 @@ def test_a_stall_runs_the_recovery_steps_then_fails_the_goal_before_the_time_lim
 JACKAL_BOX = [(0.254, 0.215), (-0.254, 0.215), (-0.254, -0.215), (0.254, -0.215)]
 
 
-@pytest.mark.parametrize("side, turns", [(0.30, False), (0.40, True)])
-def test_a_footprint_robot_turns_on_the_spot_only_with_room_for_its_corners(side, turns):
-    """Stuck on a clear path beside a post: the Jackal-sized box (corners 0.333 m from its centre) skips
-    the recovery turn when the post is 0.30 m to its side and replans at once (PRM at progress_time, not
-    at twice it); with the post 0.40 m away it turns. The skipped step shortens the sequence by one
-    progress_time, and the reason says how long it was."""
+@pytest.mark.parametrize("reach, turns", [(0.31, False), (0.40, True)])
+def test_a_footprint_robot_turns_on_the_spot_only_with_room_for_its_corners(reach, turns):
+    """Stuck on a clear path between two posts at ``reach`` from its centre, 50 and 130 deg to its left:
+    the Jackal-sized box (corners 0.333 m out, at +-40 and +-140 deg) would swing its front-left corner into
+    one turning left and its rear-left corner into the other turning right, so at 0.31 m it skips the
+    recovery turn and replans at once (PRM at progress_time, not at twice it); at 0.40 m it turns. The
+    skipped step shortens the sequence by one progress_time, and the reason says how long it was."""
     robot = CFG.robot.model_copy(update={"footprint": JACKAL_BOX})
     core = BehaviorCore(CFG.model_copy(update={"robot": robot}), replanner=FakePlanner(None))
     core.set_goal((5.0, 0.0, 0.0), 0.3, "g")
-    post = box(-0.05, side, 0.05, side + 0.1)
+    posts = np.array([[reach * math.cos(math.radians(a)), reach * math.sin(math.radians(a))] for a in (50, 130)])
     dt = 0.5
-    ds = steps(core, (0.0, 0.0, 0.0), post, int(4 * B.progress_time / dt) + 4, dt=dt)
+    ds = steps(core, (0.0, 0.0, 0.0), posts, int(4 * B.progress_time / dt) + 4, dt=dt)
     turning = [k for k, d in enumerate(ds) if "recovery: turning" in d.reason]
     prm = [k for k, d in enumerate(ds) if d.module == Module.PRM]
     assert bool(turning) == turns

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from services.motor_bridge.collision_monitor import (ROLLOUT_STEP, CollisionMonitor, collision_time, points_inside,
-                                                     scan_points, swept)
+from navlib.footprint import ROLLOUT_STEP, collision_time, points_inside, swept
+from services.motor_bridge.collision_monitor import CollisionMonitor, scan_points
 from services.motor_bridge.core import MotorBridgeCore
 from services.runtime import load_config
 

@@ -20,7 +20,7 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, drive_to, finite_points, front_distance, nearest_clearance, room_to_turn,
+from .modules.common import (STOP, Command, drive_to, finite_points, front_distance, nearest_clearance, safe_turn,
                              strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
@@ -203,13 +203,25 @@ class BehaviorCore(GoalHolder):
             return self._terminal(previous, front, pose)
         target = self._target(gtm, fstm, cfm)
         clearance = nearest_clearance(pts, self.robot.radius)
-        if stamp < self._rotate_until and not room_to_turn(pts, self.b, self.robot):
-            self._rotate_until = -math.inf             # a corner would touch what came into reach: stop turning
+        turn = self.robot.max_angular * self.b.recovery_turn_rate
+        if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot) == 0.0:
+            self._rotate_until = -math.inf             # a corner would touch a point either way: stop turning
         if stamp < self._rotate_until:                 # recovery: turn on the spot to look around
-            command = Command(0.0, self.robot.max_angular * self.b.recovery_turn_rate)
+            command = Command(0.0, safe_turn(pts, turn, self.b, self.robot))
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
             command = STOP if target is None else drive_to(target, front, clearance, self.b, self.robot)
+            if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
+                w = safe_turn(pts, command.angular, self.b, self.robot)
+                if w == 0.0:
+                    command = drive_to(target, front, clearance, self.b, self.robot, in_place=False)
+                    if command.linear <= 0.0:          # the target is behind: an arc would be a turn too
+                        command = STOP
+                    reason = ("no room to turn on the spot: " + ("turning on an arc; " if command.linear > 0.0
+                                                                  else "stopped; ")) + reason
+                elif w != command.angular:
+                    command = Command(0.0, w)
+                    reason = "turning the other way round (room for the corners); " + reason
         if self.module in (Module.FSTM, Module.CFM) and fstm is not None and fstm.theta is not None:
             self._theta_prev_map = wrap(fstm.theta + pose[2])
         elif self.module == Module.GTM:
@@ -230,8 +242,8 @@ class BehaviorCore(GoalHolder):
         projection (plus its offset from it), so a corridor that leads away from the goal first (a maze, a
         loop track) is progress; or the straight line to the goal, so going round obstacles off the path
         (FSTM in a crowd) is too. A new path (a replan, PRM's detour) is measured from where the robot
-        stands on it; the clock runs on. A footprint robot with a point inside its turning circle skips the
-        turn (``room_to_turn``: a corner would touch it) and replans at once."""
+        stands on it; the clock runs on. A footprint robot whose corners would touch a point turning either
+        way skips the turn (``safe_turn``) and replans at once."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
@@ -252,7 +264,7 @@ class BehaviorCore(GoalHolder):
         if steps[self._recovery - 1] == "rotate":
             if self.module == Module.WM:               # WM is waiting for the obstacle to move: it does not turn
                 return False
-            if room_to_turn(pts, self.b, self.robot):
+            if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot) != 0.0:
                 self._rotate_until = stamp + self.b.recovery_turn_time
                 return False
             self._recovery += 1                        # no room to turn: the next step (replan) now

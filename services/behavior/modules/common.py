@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navlib.footprint import collision_time, grown
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -93,17 +94,18 @@ STOP = Command(0.0, 0.0)
 
 
 def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: float, cfg: BehaviorConfig,
-             robot: RobotConfig) -> Command:
+             robot: RobotConfig, in_place: bool = True) -> Command:
     """The paper's motion law: v from the front distance (zero at ``stop_distance``, full beyond
     ``slow_distance``, linear between: the time to collision straight ahead stays about
     ``slow_distance / max_linear``), w toward the (sub)goal. Large heading errors turn on the spot;
     v also falls with cos(heading error) so the robot does not sweep wide arcs, and with the edge
     ``clearance`` to the nearest point ahead (ours): from ``max_linear`` at ``clearance_full`` to
     ``clearance_speed`` at ``clearance_stop``, so a fast robot slows where it is tight (a robot no faster
-    than ``clearance_speed`` is not slowed)."""
+    than ``clearance_speed`` is not slowed). ``in_place=False`` never turns on the spot (no room for a
+    footprint's corners): the arc's v still falls with cos(heading error), to 0 beyond 90 deg."""
     err = math.atan2(float(target[1]), float(target[0]))
     w = max(-robot.max_angular, min(robot.max_angular, cfg.heading_gain * err))
-    if abs(err) > cfg.turn_in_place:
+    if in_place and abs(err) > cfg.turn_in_place:
         return Command(0.0, w)
     scale = (front - cfg.stop_distance) / (cfg.slow_distance - cfg.stop_distance)
     tight = (clearance - cfg.clearance_stop) / (cfg.clearance_full - cfg.clearance_stop)
@@ -128,6 +130,20 @@ def clearances(cfg: BehaviorConfig, robot: RobotConfig) -> tuple[float, float]:
     it; the radius of a circle) plus ``safety_margin`` / ``min_margin``. A polygon robot is thus held to
     its width, not to its circumscribed circle (issue 11, item 5: a Jackal passes 0.59 m, not 0.71 m)."""
     return robot.lateral_radius + cfg.safety_margin, robot.lateral_radius + cfg.min_margin
+
+
+def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
+    """The angular speed to turn on the spot with: ``w`` if the footprint, grown by ``min_margin``, stays
+    clear of every point while turning that way for ``turn_check`` seconds, else ``-w`` if the other way
+    is clear, else 0 (a corner would touch a point either way). A circle, or a robot with nothing inside
+    its turning circle, turns as asked."""
+    if w == 0.0 or room_to_turn(points, cfg, robot):
+        return w
+    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
+    for cand in (w, -w):
+        if collision_time(poly, points, 0.0, cand, cfg.turn_check, 1) is None:
+            return cand
+    return 0.0
 
 
 def room_to_turn(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -> bool:
