@@ -204,10 +204,10 @@ def global_rooms(cfg) -> None:
           f"{np.median(times):.1f} s, max {max(times):.1f} s (4000 particles, 0.8 rad/s spin)")
 
 
-def _kidnap_run(sc, grid, truth, odom, k0: int, mode: str, seed: int):
+def _kidnap_run(sc, grid, truth, odom, k0: int, mode: str, seed: int, overrides: tuple[str, ...] = ()):
     """(seconds after the kidnap at scan k0 until the estimate is back within 0.2 m for good, or None;
     seconds until the state is not ``tracking``, or None)."""
-    c = load_config(overrides=["localizer.recovery=true"] if mode == "recovery" else []).localizer
+    c = load_config(overrides=[*overrides, *(["localizer.recovery=true"] if mode == "recovery" else [])]).localizer
     scanner = Scanner(sc, load_config(), seed=seed)
     try:
         loc = Localizer(grid, c, seed=seed)
@@ -279,12 +279,74 @@ def kidnap(cfg) -> None:
               + (f"; reported not tracking after {l_:.1f} s" if l_ is not None else ""), flush=True)
 
 
+def global_mrpb(cfg) -> None:
+    """Global localization on every MRPB map (its first test's drive), started at the drive's start and
+    half-way along it, with the correlative search (the default) and without (particles spread blind),
+    side by side."""
+    from zenav.benchmarks import mrpb_scenarios
+
+    print("\n## global localization on the MRPB maps: `zenav pose --global` at the start and half-way along "
+          "each map's first drive; found = within 0.2 m and tracking from then on (15 s allowed)")
+    scs = [s for s in mrpb_scenarios(data_dir(), include_dynamic=False) if s.name.endswith("_1")]
+    for label, overrides in (("search", ()), ("blind", ("localizer.global_search=false",))):
+        found, times, n = 0, [], 0
+        missed = []
+        for i, sc in enumerate(scs):
+            drive = make_drive(sc, cfg, seed=i)
+            grid = sc.planner_grid(cfg.planner.resolution)
+            for k0 in (0, len(drive.truth) // 2):
+                truth, odom = drive.truth[k0:k0 + 150], drive.odom[k0:k0 + 150]
+                n += 1
+                t0 = time.perf_counter()
+                r, _ = _kidnap_run(sc, grid, truth, odom, 0, "global", i, overrides)
+                if r is not None:
+                    found += 1
+                    times.append(r)
+                else:
+                    missed.append(f"{sc.name}@{k0}")
+                if label == "search" and k0 == 0:
+                    print(f"  {sc.name:40s} 150 scans in {time.perf_counter() - t0:5.1f} s wall", flush=True)
+        print(f"{label:6s}: found the robot in {found} of {n}"
+              + (f", after median {np.median(times):.1f} s, max {max(times):.1f} s" if times else "")
+              + (f"; missed {', '.join(missed)}" if missed else ""), flush=True)
+
+
+def search_timing(cfg) -> None:
+    """Wall time of the correlative search alone on each MRPB map, one scan of 60 beams."""
+    from services.localizer.core import correlative_search
+    from zenav.benchmarks import mrpb_scenarios
+
+    print("\n## the correlative search alone (one 60-beam scan, 4000 poses drawn), per MRPB map")
+    for sc in mrpb_scenarios(data_dir(), include_dynamic=False):
+        if not sc.name.endswith("_1"):
+            continue
+        grid = sc.planner_grid(cfg.planner.resolution)
+        loc = Localizer(grid, cfg.localizer)
+        scanner = Scanner(sc, cfg, seed=0)
+        try:
+            truth = make_drive(sc, cfg, seed=0).truth[0]
+            lp = scanner.laser
+            beams = select_beams(scanner.scan(truth), scanner.angles, lp.range_min, lp.range_max, (0.0, 0.0, 0.0),
+                                 cfg.localizer.max_beams)
+            t = []
+            for _ in range(3):
+                t0 = time.perf_counter()
+                correlative_search(loc.field, beams, cfg.localizer, lp.range_max, cfg.localizer.global_particles,
+                                   loc.rng)
+                t.append(time.perf_counter() - t0)
+        finally:
+            scanner.close()
+        free = int((grid.data == 0).sum()) * grid.resolution ** 2
+        print(f"  {sc.name:40s} {free:6.0f} m^2 free: {np.median(t) * 1e3:6.0f} ms median of 3", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--suite", nargs="+", default=["mrpb", "paper"], choices=("mrpb", "paper"))
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--limit", type=int)
-    p.add_argument("--skip", nargs="*", default=[], choices=("accuracy", "timing", "global", "kidnap"))
+    p.add_argument("--skip", nargs="*", default=[],
+                   choices=("accuracy", "timing", "global", "kidnap", "global-mrpb", "search-timing"))
     args = p.parse_args(argv)
     cfg = load_config()
     if "accuracy" not in args.skip:
@@ -295,6 +357,10 @@ def main(argv: list[str] | None = None) -> int:
         global_rooms(cfg)
     if "kidnap" not in args.skip:
         kidnap(cfg)
+    if "search-timing" not in args.skip:
+        search_timing(cfg)
+    if "global-mrpb" not in args.skip:
+        global_mrpb(cfg)
     return 0
 
 

@@ -184,6 +184,59 @@ def test_global_localization_finds_the_robot_among_distinct_rooms(start):
     assert err[-1, 0] < 0.08 and err[-1, 1] < math.radians(2)                 # ... and stays on it
 
 
+def _near(particles: np.ndarray, pose, xy: float = 0.3, yaw: float = math.radians(10)) -> int:
+    return int(((np.hypot(particles[:, 0] - pose[0], particles[:, 1] - pose[1]) < xy)
+                & (np.abs((particles[:, 2] - pose[2] + math.pi) % (2 * math.pi) - math.pi) < yaw)).sum())
+
+
+@needs_mrpb
+def test_global_localization_draws_its_set_from_the_first_scan_and_finds_the_robot_on_a_large_map():
+    """MRPB room02 (1415 m^2 free): 4000 particles spread blind put a handful near the robot; drawn by the
+    correlative search from the first scan, hundreds, and the filter converges on the robot."""
+    sc = mrpb("mrpb_room02_1")
+    drive = make_drive(sc, CFG, seed=1)
+    truth, odom = drive.truth[150:300], drive.odom[150:300]
+    scanner = Scanner(sc, CFG, seed=1)
+    try:
+        loc = Localizer(sc.planner_grid(CFG.planner.resolution), CFG.localizer, seed=1)
+        loc.set_global()
+        blind = _near(loc.particles, truth[0])
+        err, est = run_drive(loc, scanner, truth[:1], odom[:1])
+        drawn = _near(loc.particles, truth[0])
+        err, est = run_drive(loc, scanner, truth[1:], odom[1:], t0=0.1)
+    finally:
+        scanner.close()
+    assert blind < 20 and drawn > 100, (blind, drawn)
+    assert est[-1].status == TRACKING and err[-1, 0] < 0.1, (est[-1].status, err[-1])
+    found = next(k for k, e in enumerate(est) if e.status == TRACKING)
+    assert (err[found:, 0] < 0.2).all(), err[found:, 0].max()      # once converged, on the robot
+
+
+def test_the_correlative_search_scores_the_true_pose_best():
+    """In the three rooms (no two places alike), the single best (block, heading) of the search is the one
+    holding the truth, and a set of 200 holds it too."""
+    from services.localizer.core import correlative_search, select_beams
+
+    sc = Scenario.model_validate(ROOMS)
+    grid = sc.planner_grid(CFG.localizer.map_resolution)
+    cfg = CFG.localizer
+    loc = Localizer(grid, cfg, seed=3)
+    scanner = Scanner(sc, CFG, seed=3)
+    step = max(1, round(cfg.global_search_step / grid.resolution)) * grid.resolution
+    heading_step = 2 * math.pi / cfg.global_search_headings
+    try:
+        for pose in [(9.5, 2.8, 0.5), (1.8, 2.4, -2.0), (6.5, 3.5, 3.0), (2.5, 1.2, 1.0)]:
+            lp = scanner.laser
+            beams = select_beams(scanner.scan(pose), scanner.angles, lp.range_min, lp.range_max, (0.0, 0.0, 0.0),
+                                 cfg.max_beams)
+            best = correlative_search(loc.field, beams, cfg, lp.range_max, 1, loc.rng)
+            assert _near(best, pose, xy=step * math.sqrt(2), yaw=heading_step) == 1, (pose, best)
+            drawn = correlative_search(loc.field, beams, cfg, lp.range_max, 200, loc.rng)
+            assert len(drawn) == 200 and _near(drawn, pose, xy=step * math.sqrt(2), yaw=heading_step) > 0, pose
+    finally:
+        scanner.close()
+
+
 def test_a_kidnapped_robot_is_reported_lost():
     sc = Scenario.model_validate(ROOMS)
     truth = np.vstack((spin((9.5, 2.8, 0.5), 30), spin((1.8, 2.4, 0.0), 50)))

@@ -591,7 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     pose.add_argument("y", type=float, nargs="?")
     pose.add_argument("yaw", type=float, nargs="?", default=0.0, help="rad (default 0)")
     pose.add_argument("--global", dest="global_localization", action="store_true",
-                      help="global localization: particles over the whole free space")
+                      help="global localization: the next scan matched against the whole map")
     pose.add_argument("--std-xy", type=float, default=0.0,
                       help="m; spread of the particles (default: localizer.init_std_xy)")
     pose.add_argument("--std-yaw", type=float, default=0.0, help="rad (default: localizer.init_std_yaw)")

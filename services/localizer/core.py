@@ -29,6 +29,9 @@ One cycle (:meth:`Localizer.update`, called once per scan with the odometry at t
    ``lost_time`` seconds fewer than ``lost_match`` of the beams are consistent with the map: a beam whose
    ray crosses a map obstacle before its end contradicts the estimate, see ``match_fraction``).
 
+Global localization (``set_global``) draws its set from its first scan: ``correlative_search`` matches
+the scan against the whole map and keeps the best poses, then the cycle above goes on.
+
 Bad input never raises out of ``update``: a scan with no valid beam or odometry going back in time is
 reported in ``Estimate.warning`` and the filter carries on (odometry's reference is reset). A map with
 no free cell or a scan whose arrays disagree is a ``LocalizerError`` with what is wrong.
@@ -182,9 +185,72 @@ def beam_log_likelihood(dist: np.ndarray, cfg: LocalizerConfig, range_max: float
         keep = use & (agree >= cfg.beam_skip_threshold)
         if (use & ~keep).sum() <= cfg.beam_skip_error_threshold * use.sum():
             use = keep
-    d = dist[:, use]
-    p = cfg.z_hit * np.exp(-(d * d) / (2.0 * cfg.sigma_hit ** 2)) + cfg.z_rand / range_max
-    return gain * np.log(p).sum(axis=1), use
+    return gain * log_p_hit(dist[:, use], cfg.sigma_hit, cfg, range_max).sum(axis=1), use
+
+
+def log_p_hit(d: np.ndarray, sigma: float, cfg: LocalizerConfig, range_max: float) -> np.ndarray:
+    """The likelihood field's per-beam log-likelihood at endpoint distance ``d``:
+    ``log(z_hit exp(-d^2 / 2 sigma^2) + z_rand / range_max)``."""
+    return np.log(cfg.z_hit * np.exp(-(d * d) / (2.0 * sigma * sigma)) + cfg.z_rand / range_max)
+
+
+def correlative_search(field: LikelihoodField, beams: Beams, cfg: LocalizerConfig, range_max: float,
+                       count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` poses drawn from one scan over the whole map: global localization's first set.
+
+    Correlative scan matching (Olson 2009, "Real-time correlative scan matching"): the map's
+    log-likelihood (``log_p_hit`` at ``global_search_sigma``, unknown cells as far from anything) is
+    max-pooled into blocks of ``global_search_step``; for each of ``global_search_headings`` headings the
+    scan's endpoints become block offsets, and the score of every block is the sum of the pooled table at
+    those offsets (one shifted array sum per beam). The best ``count`` (block, heading) pairs among the
+    blocks holding a free cell at least ``global_search_clearance`` from the map's obstacles become
+    particles, each spread uniformly over its block and heading step. A particle set drawn from the
+    sensor's side rather than spread blind is Mixture-MCL's dual proposal (Thrun, Fox, Burgard, Dellaert
+    2001); a blind set of thousands misses the true pose in a large map (BENCHMARKS.md, section 11)."""
+    g = field.grid
+    res = float(g.resolution)
+    k = max(1, int(round(cfg.global_search_step / res)))
+    step = k * res
+    rows, cols = g.shape
+    hb, wb = -(-rows // k), -(-cols // k)
+    far = float(log_p_hit(np.asarray(cfg.likelihood_max_dist), cfg.global_search_sigma, cfg, range_max))
+    table = log_p_hit(field.field, cfg.global_search_sigma, cfg, range_max)
+    table = np.where(field.unknown.astype(bool), far, table)
+    padded = np.full((hb * k, wb * k), far)
+    padded[:rows, :cols] = table
+    pooled = padded.reshape(hb, k, wb, k).max(axis=(1, 3)).astype(np.float32)
+    # candidate blocks: those with a free cell the robot's centre could be on
+    free = field.free_cells[field.field[field.free_cells[:, 0], field.free_cells[:, 1]]
+                            >= cfg.global_search_clearance]
+    if len(free) == 0:
+        free = field.free_cells
+    ok = np.zeros((hb, wb), bool)
+    ok[free[:, 0] // k, free[:, 1] // k] = True
+    br, bc = np.nonzero(ok)
+    n_yaw = cfg.global_search_headings
+    yaws = -math.pi + (np.arange(n_yaw) + 0.5) * (2.0 * math.pi / n_yaw)
+    # the laser's endpoints relative to the block centre, in blocks, for each heading
+    reach = int(math.ceil(float(np.hypot(beams.bx, beams.by).max(initial=0.0)) / step)) + 1
+    big = np.full((hb + 2 * reach, wb + 2 * reach), np.float32(far))
+    big[reach:reach + hb, reach:reach + wb] = pooled
+    scores = np.empty((n_yaw, len(br)), np.float32)
+    acc = np.empty((hb, wb), np.float32)
+    for i, yaw in enumerate(yaws):
+        c, s_ = math.cos(yaw), math.sin(yaw)
+        dc = np.rint((c * beams.bx - s_ * beams.by) / step).astype(np.int64) + reach
+        dr = np.rint((s_ * beams.bx + c * beams.by) / step).astype(np.int64) + reach
+        acc.fill(0.0)
+        for r0, c0 in zip(dr, dc):
+            acc += big[r0:r0 + hb, c0:c0 + wb]
+        scores[i] = acc[br, bc]
+    flat = scores.ravel()
+    n = min(count, len(flat))
+    best = np.argpartition(-flat, n - 1)[:n]
+    yi, bi = np.divmod(best, len(br))
+    x = g.origin[0] + (bc[bi] + rng.random(n)) * step
+    y = g.origin[1] + (br[bi] + rng.random(n)) * step
+    yaw = wrap(yaws[yi] + (rng.random(n) - 0.5) * (2.0 * math.pi / n_yaw))
+    return np.column_stack((x, y, yaw))
 
 
 # --- 3. resample -----------------------------------------------------------------------------------------
@@ -302,6 +368,7 @@ class Localizer:
         self.alphas = (cfg.alpha1, cfg.alpha2, cfg.alpha3, cfg.alpha4)
         self.s = _State(np.zeros((0, 3)), np.zeros(0))
         self._pending_full_update = False
+        self._search_pending = False
         kernels.warm_up()
 
     # -- initial pose ---------------------------------------------------------------------------------
@@ -319,6 +386,7 @@ class Localizer:
     def set_global(self) -> None:
         """Global localization: ``global_particles`` poses over the free space, recovery on until converged."""
         self._reset(self.field.random_free_poses(self.cfg.global_particles, self.rng), GLOBAL)
+        self._search_pending = self.cfg.global_search   # the first scan redraws the set (correlative_search)
 
     def _reset(self, particles: np.ndarray, mode: str, center: Pose3 | None = None) -> None:
         odom = self.s.last_odom
@@ -378,6 +446,12 @@ class Localizer:
             # no update without a scan to weigh with: keep the motion for the next one
             return self._result(odom, False, 0, 0, warning or f"scan has {beams.valid} valid beams "
                                                          f"(needs {cfg.min_beams}); pose carried by odometry")
+        if s.mode == GLOBAL and self._search_pending:
+            # global localization's first scan: the set is drawn from it, at this scan's pose
+            s.particles = correlative_search(self.field, beams, cfg, range_max, cfg.global_particles, self.rng)
+            s.log_w = np.zeros(len(s.particles))
+            self._search_pending = False
+            moved = False
         if moved:
             s.particles = sample_motion_odometry(s.particles, (rot1, trans, rot2), self.alphas, self.rng)
         s.odom = odom

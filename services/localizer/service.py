@@ -72,7 +72,8 @@ class LocalizerService:
     def on_initial_pose(self, msg: InitialPose) -> None:
         if msg.global_localization:
             self.core.set_global()
-            self.node.log.info("global localization: %d particles over the free space", len(self.core.particles))
+            self.node.log.info("global localization: the next scan is matched against the whole map, "
+                               "%d particles drawn from its best poses", self.core.cfg.global_particles)
             return
         p = msg.pose
         self.core.set_pose(p.as_tuple(), msg.std_xy or None, msg.std_yaw or None)
@@ -131,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     init.add_argument("--initial", nargs=3, type=float, metavar=("X", "Y", "YAW"),
                       help="initial pose in the map frame (m, m, rad); overrides the scenario's start")
     init.add_argument("--global", dest="global_start", action="store_true",
-                      help="start with global localization (particles over the free space)")
+                      help="start with global localization (the first scan matched against the whole map)")
     return parser
 
 

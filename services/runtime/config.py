@@ -425,6 +425,11 @@ class LocalizerConfig(_Section):
     likelihood_max_dist: float = Pos
     likelihood_gain: float = Pos
     global_likelihood_gain: float = Pos
+    global_search: bool
+    global_search_step: float = Pos
+    global_search_headings: int = Field(ge=1)
+    global_search_sigma: float = Pos
+    global_search_clearance: float = NonNeg
     do_beamskip: bool
     beam_skip_distance: float = Pos
     beam_skip_threshold: float = Field(ge=0, le=1)

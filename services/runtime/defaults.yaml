@@ -321,6 +321,14 @@ localizer:
                               #   are not independent (AMCL flattens with its sum of p^3 instead)
   global_likelihood_gain: 0.2 # the same during global localization: a particle 0.3 m / 15 deg from the
                               #   truth must outscore a look-alike place until the scans tell them apart
+  global_search: true         # global localization draws its set from its first scan by correlative scan
+                              #   matching over the map (Olson 2009) [AMCL: particles spread blind]; ours:
+                              #   4000 blind particles miss the robot on a 1400 m^2 map
+  global_search_step: 0.2     # m; position step of that search (ours: the true pose ranks in the top 100
+                              #   of 2.5 M candidates on MRPB room02, office02, shopping_mall)
+  global_search_headings: 72  # headings searched per position (5 deg)
+  global_search_sigma: 0.3    # m; the search's likelihood is this wide, so poses a step off still score
+  global_search_clearance: 0.1  # m; positions nearer a map obstacle than this are not searched
   do_beamskip: true           # leave out beams most particles disagree with [Nav2: false]: crowds,
                               #   furniture and PRM walls are not in the map
   beam_skip_distance: 0.5     # m [Nav2 0.5]
