@@ -222,13 +222,7 @@ def test_unreachable_goal_is_no_path():
 @pytest.mark.parametrize("resolution", [0.05, 0.1])
 def test_the_papers_narrowest_passage_passes_and_a_narrower_one_does_not(resolution):
     def door(width: float) -> OccupancyGrid:
-        top = 2.0 + width / 2
-        return Scenario.model_validate({
-            "name": f"door_{width}",
-            "world": {"bounds": [0, 0, 8, 4], "walls": [
-                {"from": [4, 0], "to": [4, 2.0 - width / 2 - 0.05]},
-                {"from": [4, top + 0.05], "to": [4, 4]}]},
-            "robot": {"start": [1, 2, 0]}, "goal": {"pose": [7, 2, 0]}}).planner_grid(resolution)
+        return door_grid(width, resolution)
 
     wide = door(0.6)   # 0.1 m wider than the 0.5 m robot (the paper's crowded-room figure)
     result = core_for(wide).plan((1, 2), (7, 2), now=0.0)
