@@ -479,6 +479,30 @@ def test_the_clearance_law_slows_the_robot_where_it_is_tight():
     assert drive_to((1.0, 0.0), 5.0, 0.0, B, fast).linear == pytest.approx(B.clearance_speed)
     assert drive_to((1.0, 0.0), 5.0, B.clearance_full, B, fast).linear == pytest.approx(2.0)
 
+def test_the_speed_lets_a_slow_braking_base_stop_within_the_front_distance():
+    """A base that brakes at 0.3 m/s^2 (the Pioneer 3-DX's ARCOS default) 1 m from a wall is held to the
+    speed from which it stops there after reaction_time; the paper robot and the Jackal, which brake hard
+    enough for the motion law's own slowing, are never held by it (the same commands with the cap off)."""
+    from services.behavior.modules.common import braking_speed, drive_to
+    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
+    b, robot = cfg.behavior, cfg.robot
+    front = 1.0 + b.stop_distance
+    v = drive_to((1.0, 0.0), front, 1.0, b, robot).linear
+    assert v == pytest.approx(braking_speed(1.0, b.reaction_time, robot.max_linear_accel)) and v < 0.75
+    # from v: reaction_time at v, then braking at max_linear_accel, ends at the stop distance
+    assert v * b.reaction_time + v * v / (2 * robot.max_linear_accel) == pytest.approx(1.0)
+    assert drive_to((1.0, 0.0), front, 1.0, b.model_copy(update={"reaction_time": 0.0}), robot).linear > v
+    for profile in ("paper", "jackal"):
+        c = load_config(overrides=[f"robot.profile={profile}"])
+        off = c.behavior.model_copy(update={"reaction_time": 0.0})
+        for f in np.linspace(0.0, 3.0, 301):
+            for clearance in (0.0, 0.1, 1.0):
+                on_ = drive_to((1.0, 0.2), f, clearance, c.behavior, c.robot).linear
+                # with no reaction time and no braking limit at all the law is the same
+                free = drive_to((1.0, 0.2), f, clearance, off, c.robot.model_copy(update={"max_linear_accel": 1e9}))
+                assert on_ == free.linear, (profile, f, clearance)
+
+
 def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
     """Jackal-sized box (corners 0.333 m out): a post at (-0.30, -0.10), inside the turning circle behind
     its right rear corner, blocks turning clockwise (that corner swings into it) but not anticlockwise;

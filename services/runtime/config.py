@@ -166,6 +166,7 @@ class BehaviorConfig(_Section):
     clearance_stop: float = NonNeg
     clearance_full: float = Pos
     clearance_speed: float = NonNeg
+    reaction_time: float = NonNeg
     turn_check: float = Pos
     oscillation_switches: int = Field(ge=1)
     oscillation_window: float = Pos

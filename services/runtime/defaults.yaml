@@ -65,6 +65,11 @@ behavior:
                               #   (the robot's diameter: what it sweeps driving straight)
   stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here
   slow_distance: 1.0          # m between the robot's edge and the obstacle ahead: full speed beyond
+  reaction_time: 0.35         # s from an obstacle's light to the base's first braking (ours: the realistic
+                              #   laser's 0.1 s age + one 0.1 s cycle + the base's 0.05 s latency and 0.1 s
+                              #   time constant); v also stays low enough to stop at robot.max_linear_accel
+                              #   within the front distance: binds for a slow-braking base (the Pioneer's
+                              #   0.3 m/s^2), never for the paper robot or the Jackal (docs/behavior.md)
   heading_gain: 2.0           # w = gain * heading error, clipped to max_angular
   turn_in_place: 1.0          # rad; heading errors above this turn on the spot before driving
   k1: 1.0                     # FSTM cost weight: |theta_goal - theta_gap|   (go where the goal is)

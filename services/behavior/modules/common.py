@@ -102,7 +102,9 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
     ``clearance`` to the nearest point ahead (ours): from ``max_linear`` at ``clearance_full`` to
     ``clearance_speed`` at ``clearance_stop``, so a fast robot slows where it is tight (a robot no faster
     than ``clearance_speed`` is not slowed). ``in_place=False`` never turns on the spot (no room for a
-    footprint's corners): the arc's v still falls with cos(heading error), to 0 beyond 90 deg."""
+    footprint's corners): the arc's v still falls with cos(heading error), to 0 beyond 90 deg.
+    Whatever the law gives, v never exceeds ``braking_speed``: a base that brakes at
+    ``robot.max_linear_accel`` stops before the front distance's ``stop_distance``."""
     err = math.atan2(float(target[1]), float(target[0]))
     w = max(-robot.max_angular, min(robot.max_angular, cfg.heading_gain * err))
     if in_place and abs(err) > cfg.turn_in_place:
@@ -112,7 +114,18 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
     floor = min(1.0, cfg.clearance_speed / robot.max_linear)
     tight = floor + (1.0 - floor) * max(0.0, min(1.0, tight))
     v = robot.max_linear * max(0.0, min(1.0, scale)) * max(0.0, math.cos(err)) * tight
+    v = min(v, braking_speed(front - cfg.stop_distance, cfg.reaction_time, robot.max_linear_accel))
     return Command(max(robot.min_linear, min(robot.max_linear, v)), w)
+
+
+def braking_speed(distance: float, reaction: float, decel: float) -> float:
+    """The highest speed from which a base that reacts after ``reaction`` seconds and then brakes at
+    ``decel`` stops within ``distance``: the root of ``v reaction + v^2 / (2 decel) = distance``."""
+    if distance <= 0.0:
+        return 0.0
+    if decel <= 0.0:
+        return math.inf
+    return decel * (math.sqrt(reaction * reaction + 2.0 * distance / decel) - reaction)
 
 
 def strip_width(cfg: BehaviorConfig, robot: RobotConfig) -> float:
