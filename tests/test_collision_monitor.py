@@ -111,6 +111,25 @@ def test_approach_keeps_time_before_collision():
     assert t_c is None or t_c >= cfg.time_before_collision - 0.06
 
 
+def test_a_gently_braking_base_is_slowed_while_it_can_still_stop():
+    """The Pioneer (0.3 m/s^2) at 0.6 m/s, 0.9 m from a wall: 1.5 s from contact, past Nav2's fixed 0.6 s
+    horizon, but braking takes 2 s (0.6 m): the monitor scales the command to the braking horizon. The
+    paper robot and the Jackal brake within the fixed horizon at every speed they reach."""
+    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
+    m = CollisionMonitor(cfg.robot, cfg.collision_monitor)
+    front = max(x for x, _ in cfg.robot.footprint_polygon())
+    m.scan(0.0, wall(front + 0.9))
+    act = m.limit(0.0, 0.6, 0.0)
+    assert act.action == "approach" and act.linear == pytest.approx(0.6 * 1.5 / 2.0, abs=0.06)
+    fixed = CollisionMonitor(cfg.robot.model_copy(update={"max_linear_accel": 1e9}), cfg.collision_monitor)
+    fixed.scan(0.0, wall(front + 0.9))
+    assert fixed.limit(0.0, 0.6, 0.0).action == "none"
+    for profile in ("paper", "jackal"):
+        c = load_config(overrides=[f"robot.profile={profile}"])
+        mon = CollisionMonitor(c.robot, c.collision_monitor)
+        assert mon.horizon(c.robot.max_linear) == c.collision_monitor.time_before_collision, profile
+
+
 def test_turning_into_a_wall_beside_is_slowed():
     m = monitor()
     side = np.column_stack([np.linspace(-0.5, 1.5, 81), np.full(81, CFG.robot.radius + 0.1)])

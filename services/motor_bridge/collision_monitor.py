@@ -7,9 +7,13 @@ works (nav2_collision_monitor README: stop, slowdown and approach models, most a
   scan points inside it and the linear velocity becomes 0 (turning stays possible; see approach).
 - **slowdown** zone: the footprint swept ``slowdown_distance`` ahead: the linear speed is capped at
   ``slowdown_speed`` (Nav2's "limit" flavour of slowdown: a slow approach stays untouched).
-- **approach**: the command is rolled out as an arc for ``time_before_collision`` seconds; if the
-  footprint would touch ``min_points`` points after ``t_c`` seconds, both velocities are scaled by
-  ``t_c / time_before_collision`` so the robot always stays that long from contact. Touching now = stop.
+- **approach**: the command is rolled out as an arc for ``T`` seconds; if the footprint would touch
+  ``min_points`` points after ``t_c`` seconds, both velocities are scaled by ``t_c / T`` so the robot
+  always stays that long from contact. Touching now = stop. ``T`` is ``time_before_collision`` (Nav2's
+  fixed horizon), or the time the base needs to brake from the command's speed at
+  ``robot.max_linear_accel`` if that is longer (ours): a gently braking base (the Pioneer's 0.3 m/s^2
+  needs 2 s from 0.6 m/s) is slowed while it can still stop; for the paper robot and the Jackal the
+  fixed horizon is the longer at every speed they reach, so nothing changes for them.
 - a scan older than ``scan_timeout`` (or none yet) is no evidence of free space: stop.
 
 Pure: numpy, no zenoh, no clock (``now`` is the caller's receive clock). Points are in the base frame:
@@ -52,6 +56,8 @@ class CollisionMonitor:
         self.cfg = cfg
         self.footprint = np.asarray(robot.footprint_polygon(), dtype=np.float64)
         self.reach = robot.radius
+        self.decel = float(robot.max_linear_accel)
+        self.horizon_max = self.horizon(robot.max_linear)
         self.stop_ahead = swept(self.footprint, cfg.stop_distance)
         self.stop_behind = swept(self.footprint, -cfg.stop_distance)
         self.slow_ahead = swept(self.footprint, cfg.slowdown_distance)
@@ -64,9 +70,14 @@ class CollisionMonitor:
     def scan(self, now: float, pts: np.ndarray) -> None:
         """A new scan (points in the base frame) received at ``now``. Far points are never relevant."""
         cfg = self.cfg
-        keep = self.reach + max(cfg.slowdown_distance, cfg.stop_distance) + 2.0 * cfg.time_before_collision
+        keep = self.reach + max(cfg.slowdown_distance, cfg.stop_distance) + 2.0 * self.horizon_max
         self.points = pts[np.hypot(pts[:, 0], pts[:, 1]) < keep] if len(pts) else pts
         self.scan_at = now
+
+    def horizon(self, linear: float) -> float:
+        """The approach check's horizon for a command of ``linear`` m/s: ``time_before_collision``, or the
+        braking time ``|linear| / max_linear_accel`` if longer."""
+        return max(self.cfg.time_before_collision, abs(linear) / self.decel)
 
     def limit(self, now: float, linear: float, angular: float) -> Action:
         """The command after the monitor: what to send, and what it did."""
@@ -91,9 +102,10 @@ class CollisionMonitor:
                 v, action = 0.0, "stop"
             elif abs(v) > cfg.slowdown_speed and np.count_nonzero(points_inside(slow_zone, pts)) >= n:
                 v, action = math.copysign(cfg.slowdown_speed, v), "slowdown"
-        t_c = collision_time(self.footprint, pts, v, w, cfg.time_before_collision, n) if (v or w) else None
+        horizon = self.horizon(v)
+        t_c = collision_time(self.footprint, pts, v, w, horizon, n) if (v or w) else None
         if t_c is not None:
-            ratio = t_c / cfg.time_before_collision
+            ratio = t_c / horizon
             v, w = v * ratio, w * ratio
             action = "stop" if ratio == 0.0 else "approach" if action == "none" else action
         scale = abs(v / linear) if linear else 1.0

@@ -37,7 +37,8 @@ collision_monitor:
                               #   (behavior already stops at 0.05 m: this is a backstop, not a controller)
   slowdown_distance: 0.30     # m swept ahead for the slowdown zone
   slowdown_speed: 0.30        # m/s cap inside the slowdown zone (behavior is slower there already)
-  time_before_collision: 0.6  # s the commanded arc must stay clear; closer contact scales the command
+  time_before_collision: 0.6  # s the commanded arc must stay clear (longer if the base needs longer to brake
+                              #   at robot.max_linear_accel); closer contact scales the command
                               #   down (0.3 m at 0.5 m/s, more than the 0.125 m braking at 1 m/s^2)
   min_points: 2               # scan points inside a zone before it counts (one can be noise)
   scan_timeout: 0.5           # s (receive clock) after which the last scan is no evidence: stop
