@@ -288,6 +288,22 @@ class Progress:
         self.stream.flush()
 
 
+def warm_kernels() -> None:
+    """Compile every numba kernel the services use into numba's disk cache, once, before any run: on a new
+    machine (or a new venv) the first processes would otherwise each compile them, in parallel with
+    ``--jobs``, and a loaded machine can then miss the launcher's start-up deadline (all services alive
+    within ``run.READY_TIMEOUT``). From the cache this takes about a second."""
+    from navlib.raycast import SegmentCaster
+    from services.behavior.modules import kernels as behavior_kernels
+    from services.localizer import kernels as localizer_kernels
+    from services.planner import search
+
+    behavior_kernels.warm_up()
+    search.warm_up()
+    localizer_kernels.warm_up()
+    SegmentCaster(np.array([[1.0, -1.0, 1.0, 1.0]])).cast(0.0, 0.0, np.array([[1.0, 0.0]]), 5.0)
+
+
 def run_suite(cases: list[Case], opts: SuiteOptions, *, suite_name: str = "bench",
               quiet: bool = False, jobs: int = 1, shard: tuple[int, int] | None = None) -> list[RunMetrics]:
     """Run every case x controller x seed x repetition (``shard``: one slice of them, ``jobs`` at a
@@ -304,6 +320,7 @@ def run_suite(cases: list[Case], opts: SuiteOptions, *, suite_name: str = "bench
         write_results(rows, opts.out)
         campaign.write_manifest(opts.out, suite_name, len(specs), shard, done, opts, groups)
 
+    warm_kernels()
     rows = campaign.run_specs(specs, indices, opts, bar, jobs=jobs, on_rows=save)
     wall = time.monotonic() - t_suite
     (opts.out / "summary.md").write_text(summary_markdown(rows, suite_name, opts, wall, groups))
