@@ -379,6 +379,7 @@ class Localizer:
         sxy = self.cfg.init_std_xy if std_xy is None else std_xy
         syaw = self.cfg.init_std_yaw if std_yaw is None else std_yaw
         n = self.cfg.max_particles
+        self._search_pending = False
         p = np.column_stack((self.rng.normal(pose[0], sxy, n), self.rng.normal(pose[1], sxy, n),
                              wrap(self.rng.normal(pose[2], syaw, n))))
         self._reset(p, TRACKING, center=tuple(float(v) for v in pose))
