@@ -133,3 +133,15 @@ def test_a_campaign_compiles_the_services_kernels_before_its_first_run():
                          cwd=Path(__file__).resolve().parents[1])
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
+
+
+def test_a_run_stopped_at_its_first_contact_says_so(tmp_path):
+    """A person walking head-on into the robot (people do not yield by default): the suite stops the run
+    at the contact and the row says why, not "interrupted"."""
+    case = Case(Scenario.model_validate({
+        "name": "rammed", "world": {"bounds": [0, 0, 6, 3]},
+        "moving": [{"radius": 0.3, "speed": 1.5, "waypoints": [[5.0, 1.5], [0.2, 1.5]]}],
+        "robot": {"start": [0.8, 1.5, 0.0]}, "goal": {"pose": [5.5, 1.5, 0.0]}, "time_limit": 20}), None, "ram")
+    rows = run_suite([case], SuiteOptions(out=tmp_path / "ram", pictures=False), suite_name="ram", quiet=True)
+    assert rows[0].collision and not rows[0].success
+    assert "the run ended at the first contact" in rows[0].reason and "interrupted" not in rows[0].reason

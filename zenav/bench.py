@@ -203,8 +203,9 @@ def run_one(spec: RunSpec, opts: SuiteOptions, progress=None) -> tuple[RunMetric
     except Exception as exc:        # noqa: BLE001
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return _failed_row(spec, f"crashed: {detail}"), None, scen
-    if collided["flag"] and result.reason == "interrupted":
-        result.reason = "collision (run ended at the first contact)"
+    if collided["flag"] and result.reason.endswith("interrupted)"):
+        # stopped by this suite at the first contact (run_scenario reads it as an interruption)
+        result.reason = f"{result.collisions} collision(s) (the run ended at the first contact)"
     metrics = run_metrics(result, scen, controller=spec.controller, t_opt=spec.case.t_opt,
                           safety_distance=opts.safety_distance, robot_radius=_robot_radius(stack, scen))
     return metrics, result, scen
