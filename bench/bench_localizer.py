@@ -279,15 +279,20 @@ def kidnap(cfg) -> None:
               + (f"; reported not tracking after {l_:.1f} s" if l_ is not None else ""), flush=True)
 
 
+def mrpb_first_tests() -> list[scenario_mod.Scenario]:
+    """Each MRPB map's first test (static worlds)."""
+    from zenav.benchmarks import mrpb_scenarios
+
+    return [s for s in mrpb_scenarios(data_dir(), include_dynamic=False) if s.name.endswith("_1")]
+
+
 def global_mrpb(cfg) -> None:
     """Global localization on every MRPB map (its first test's drive), started at the drive's start and
     half-way along it, with the correlative search (the default) and without (particles spread blind),
     side by side."""
-    from zenav.benchmarks import mrpb_scenarios
-
     print("\n## global localization on the MRPB maps: `zenav pose --global` at the start and half-way along "
           "each map's first drive; found = within 0.2 m and tracking from then on (15 s allowed)")
-    scs = [s for s in mrpb_scenarios(data_dir(), include_dynamic=False) if s.name.endswith("_1")]
+    scs = mrpb_first_tests()
     for label, overrides in (("search", ()), ("blind", ("localizer.global_search=false",))):
         found, times, n = 0, [], 0
         missed = []
@@ -314,12 +319,9 @@ def global_mrpb(cfg) -> None:
 def search_timing(cfg) -> None:
     """Wall time of the correlative search alone on each MRPB map, one scan of 60 beams."""
     from services.localizer.core import correlative_search
-    from zenav.benchmarks import mrpb_scenarios
 
     print("\n## the correlative search alone (one 60-beam scan, 4000 poses drawn), per MRPB map")
-    for sc in mrpb_scenarios(data_dir(), include_dynamic=False):
-        if not sc.name.endswith("_1"):
-            continue
+    for sc in mrpb_first_tests():
         grid = sc.planner_grid(cfg.planner.resolution)
         loc = Localizer(grid, cfg.localizer)
         scanner = Scanner(sc, cfg, seed=0)

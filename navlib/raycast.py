@@ -164,3 +164,8 @@ def _cast(ox, oy, dirs, range_max, seg, start, items, x0, y0, cell, nx, ny, circ
         if best <= range_max:
             out[i] = best
     return out
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the caster's kernels with the types ``SegmentCaster`` passes."""
+    SegmentCaster(np.array([[1.0, -1.0, 1.0, 1.0]])).cast(0.0, 0.0, np.array([[1.0, 0.0]]), 5.0)

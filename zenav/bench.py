@@ -199,13 +199,11 @@ def run_one(spec: RunSpec, opts: SuiteOptions, progress=None) -> tuple[RunMetric
                          # each run its own journals: runs (and parallel suites) never share an e-stop or goal
                          state_dir=opts.out / "state" / spec.label)
     try:
-        result = run_scenario(scen, stack, progress=on_progress, should_stop=lambda: collided["flag"])
+        result = run_scenario(scen, stack, progress=on_progress,
+                              should_stop=lambda: "the run ended at the first contact" if collided["flag"] else "")
     except Exception as exc:        # noqa: BLE001
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
         return _failed_row(spec, f"crashed: {detail}"), None, scen
-    if collided["flag"] and result.reason.endswith("interrupted)"):
-        # stopped by this suite at the first contact (run_scenario reads it as an interruption)
-        result.reason = f"{result.collisions} collision(s) (the run ended at the first contact)"
     metrics = run_metrics(result, scen, controller=spec.controller, t_opt=spec.case.t_opt,
                           safety_distance=opts.safety_distance, robot_radius=_robot_radius(stack, scen))
     return metrics, result, scen
@@ -294,7 +292,7 @@ def warm_kernels() -> None:
     machine (or a new venv) the first processes would otherwise each compile them, in parallel with
     ``--jobs``, and a loaded machine can then miss the launcher's start-up deadline (all services alive
     within ``run.READY_TIMEOUT``). From the cache this takes about a second."""
-    from navlib.raycast import SegmentCaster
+    from navlib import raycast
     from services.behavior.modules import kernels as behavior_kernels
     from services.localizer import kernels as localizer_kernels
     from services.planner import search
@@ -302,7 +300,7 @@ def warm_kernels() -> None:
     behavior_kernels.warm_up()
     search.warm_up()
     localizer_kernels.warm_up()
-    SegmentCaster(np.array([[1.0, -1.0, 1.0, 1.0]])).cast(0.0, 0.0, np.array([[1.0, 0.0]]), 5.0)
+    raycast.warm_up()
 
 
 def run_suite(cases: list[Case], opts: SuiteOptions, *, suite_name: str = "bench",

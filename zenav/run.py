@@ -206,8 +206,10 @@ def _open_client(endpoint: str, sup: Supervisor) -> zenoh.Session:
 
 
 def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | None = None,
-                 should_stop: Callable[[], bool] = lambda: False) -> RunResult:
-    """Run ``scenario`` end to end and return what happened; never raises for a failed run."""
+                 should_stop: Callable[[], bool | str] = lambda: False) -> RunResult:
+    """Run ``scenario`` end to end and return what happened; never raises for a failed run.
+    ``should_stop`` ends the run when it returns something true; a string is the run's reason (else
+    "interrupted")."""
     result = RunResult(scenario=scenario.name, mode=opts.mode)
     robot_keys = Keys(opts.robot)
     pose = opts.pose or default_pose_source(scenario)
@@ -265,8 +267,9 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
     def wait(pred: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
         while not pred():
-            if should_stop():
-                raise Interrupted()
+            stop = should_stop()
+            if stop:
+                raise Interrupted(stop if isinstance(stop, str) else "interrupted")
             for note in sup.check():
                 result.restarts.append(note)
             if sup.gave_up():
@@ -361,8 +364,8 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         except TimeoutError as exc:
             result.timeout = True
             result.reason = f"wall-clock limit: {exc}"
-    except Interrupted:
-        result.reason = "interrupted"
+    except Interrupted as why:
+        result.reason = str(why)
     except (TimeoutError, RuntimeError) as exc:
         result.failed = True
         result.reason = str(exc)

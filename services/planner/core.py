@@ -135,7 +135,7 @@ class GridPlanner:
         self.inflation = float(robot_cfg.lateral_radius) + float(planner_cfg.inflation_margin)
         # A start up to one robot diameter inside blocked cells is moved out (localization noise, a robot
         # pressed against a wall); deeper than that the pose or the map is wrong.
-        self.start_escape = float(robot_cfg.diameter)
+        self.start_escape = 2.0 * float(robot_cfg.radius)
         # A goal that only the inflation covers is moved at most a robot radius to the nearest free cell.
         self.goal_escape = self.robot_radius
         data = grid.data

@@ -13,7 +13,7 @@ robot_profiles:
   # and 100 deg/s^2 (as zenav/emulators/pioneer.py).
   pioneer3dx:
     robot:
-      diameter: 0.620           # circumscribed circle of the box below about the axle (rear corners: 0.310 m)
+      diameter: 0.620           # the circle's; with a footprint every figure comes from the polygon
       footprint: [[0.210, -0.1905], [0.210, 0.1905], [-0.245, 0.1905], [-0.245, -0.1905]]
       max_linear: 1.2
       max_angular: 5.24
