@@ -7,8 +7,8 @@ import pytest
 
 from schemas import Module, NavState
 from services.behavior import BehaviorCore
-from services.behavior.modules.cfm import contour_following
-from services.behavior.modules.common import clearances, polyline_distance
+from services.behavior.modules.cfm import contour_following, wall_length
+from services.behavior.modules.common import clearances, cluster_distance, polyline_distance
 from services.behavior.modules import fstm, gtm, kernels
 from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
@@ -212,6 +212,49 @@ def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():
     assert contour_following(wall(-2.0, 0.4, 3.0, 0.4), (1.0, 0.0), B, ROBOT) is None
     hall = np.vstack((wall(-2.0, 0.4, 3.0, 0.4), wall(-2.0, -1.2, 3.0, -1.2)))
     assert contour_following(hall, (1.0, 0.0), B, ROBOT) is None
+
+
+def ring(cx, cy, r, n=48):
+    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    return np.column_stack((cx + r * np.cos(a), cy + r * np.sin(a)))
+
+
+def test_cfm_leaves_the_gap_between_two_poles_to_fstm():
+    """Two 0.6 m poles 0.6 m apart beside the robot (Fig. 7c's crowd) are a gap, not a corridor: CFM
+    stays out (FSTM's gap centre steers); the same lateral points count once CFM asks for no wall."""
+    poles = np.vstack((ring(0.0, 0.6, 0.3), ring(0.0, -0.6, 0.3)))
+    assert contour_following(poles, (1.0, 0.0), B, ROBOT) is None
+    anywhere = B.model_copy(update={"cfm_wall": 0.0})
+    assert contour_following(poles, (1.0, 0.0), anywhere, ROBOT).width == pytest.approx(0.6, abs=0.02)
+
+
+def test_cfm_needs_one_wall_of_cfm_wall_along_the_passage():
+    """A 0.7 m passage between obstacles 0.9 m long is not a corridor; 1.1 m on one side is, whatever
+    the other side is (the dustbin of Fig. 7a against the corridor's wall). Pins cfm_wall in (0.9, 1.1)."""
+    def side(y, length):
+        return wall(-length / 2, y, length / 2, y)
+    assert contour_following(np.vstack((side(0.35, 0.9), side(-0.35, 0.9))), (1.0, 0.0), B, ROBOT) is None
+    one_long = np.vstack((side(0.35, 1.1), ring(0.0, -0.55, 0.2)))
+    res = contour_following(one_long, (1.0, 0.0), B, ROBOT)
+    assert res is not None and res.width == pytest.approx(0.7, abs=0.02)
+
+
+def test_a_wall_ends_at_a_break_the_robot_could_pass():
+    """Two 0.6 m wall pieces: 0.3 m apart they are one 1.5 m wall, 0.7 m apart (wider than
+    cluster_distance) two walls of 0.6 m. Lengths run along the passage: a pole is its diameter, the
+    wall a door is set in is its thickness, a corridor wall at an angle still its length."""
+    link = cluster_distance(B, ROBOT)
+    assert 0.3 < link < 0.7
+    along = np.array([1.0, 0.0])
+    for gap, length in ((0.3, 1.5), (0.7, 0.6)):
+        pts = np.vstack((wall(-0.6, 0.4, 0.0, 0.4), wall(gap, 0.4, gap + 0.6, 0.4)))
+        assert wall_length(pts, pts[0], along, 3.0, link) == pytest.approx(length, abs=0.01)
+        assert wall_length(pts, pts[-1], along, 3.0, link) == pytest.approx(length, abs=0.01)
+    assert wall_length(ring(0.0, 0.6, 0.3), np.array([0.0, 0.3]), along, 3.0, link) == pytest.approx(0.6, abs=0.01)
+    across = wall(0.0, 0.3, 0.0, 3.0)                  # the wall a door is set in, across the way
+    assert wall_length(across, across[0], along, 3.0, link) == pytest.approx(0.0, abs=0.01)
+    tilted = wall(-1.0, 0.2, 1.0, 0.6)                 # a corridor wall 11 deg off the passage
+    assert wall_length(tilted, tilted[20], along, 1.0, link) > 1.5
 
 
 def test_selector_enters_cfm_from_fstm_in_a_narrow_passage():

@@ -130,8 +130,7 @@ class BehaviorCore(GoalHolder):
         if triggered or self.module in (Module.FSTM, Module.CFM):
             fstm = free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
                                        resolution)
-        # CFM's hysteresis holds only on a clear path (a corridor), not between FSTM's obstacles
-        release = self.b.cfm_release if self.module == Module.CFM and not triggered else 0.0
+        release = self.b.cfm_release if self.module == Module.CFM else 0.0    # CFM's hysteresis
         if fstm is not None and fstm.feasible:
             cfm = contour_following(pts, fstm.subgoal, self.b, self.robot, release)
         elif fstm is None and self.b.cfm_on_path:       # a narrow passage on a clear path: centre in it too

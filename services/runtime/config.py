@@ -157,6 +157,7 @@ class BehaviorConfig(_Section):
     cfm_passage: float = Pos
     cfm_lookahead: float = Pos
     cfm_release: float = NonNeg
+    cfm_wall: float = NonNeg
     register_range: float = Pos
     hysteresis_cycles: int = Field(ge=1)
     replan_timeout: float = Pos

@@ -89,7 +89,9 @@ behavior:
   cfm_threshold: 0.45         # m from the robot's centre to a lateral obstacle that starts CFM
   cfm_passage: 1.2            # m; CFM centres only between lateral points closer together than this
   cfm_lookahead: 0.5          # m ahead along the passage of CFM's target point P_c
-  cfm_release: 0.10           # m added to cfm_threshold while CFM is active on a clear path (hysteresis)
+  cfm_release: 0.10           # m added to cfm_threshold while CFM is active (hysteresis)
+  cfm_wall: 1.0               # m one side of a passage must run along it for CFM (a corridor); between
+                              #   shorter obstacles (poles, door jambs) FSTM's gap centre steers (0: any)
   register_range: 3.0         # m; PRM sends the front obstacles within this distance to the planner
   hysteresis_cycles: 3        # cycles a new module must be wanted before the selector switches
   replan_timeout: 1.0         # s to wait for planner/replan

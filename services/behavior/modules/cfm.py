@@ -7,6 +7,13 @@ than ``cfm_passage`` (a narrow passage, not one wall of a hall) yet far enough a
 pass, traces P_c, their midpoint: the target is P_c moved ``cfm_lookahead`` along the passage (the
 direction perpendicular to P_i - P_j, on the side of travel), so the robot steers onto the centre line
 instead of turning toward a point beside it.
+
+The paper's CFM is for a corridor ("When the robot moves in a narrow corridor ... CFM makes the robot
+navigate along the centerline of the corridor"). Ours asks for a wall: at least one side's obstacle (the
+points linked to P_i, or to P_j, with no break the robot could pass: ``cluster_distance``, FSTM's own
+rule for a cluster) must run ``cfm_wall`` along the passage within ``cfm_wall`` of it. Between two compact obstacles (the poles of Fig. 7c, a door's jambs) FSTM
+already aims at the gap's middle, G_i; CFM taking over there for the half second the robot spends
+between them only handed the robot back and forth (docs/behavior.md, section 3).
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import numpy as np
 
 from services.runtime.config import BehaviorConfig, RobotConfig
 
-from .common import clearances
+from .common import clearances, cluster_distance
 
 LATERAL_MIN, LATERAL_MAX = math.pi / 4, 3 * math.pi / 4
 
@@ -59,6 +66,30 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     tangent = np.array([d[1], -d[0]]) / width
     if float(np.dot(tangent, forward)) < 0.0:
         tangent = -tangent
+    link = cluster_distance(cfg, robot)
+    if max(wall_length(points, pi, tangent, cfg.cfm_wall, link),
+           wall_length(points, pj, tangent, cfg.cfm_wall, link)) < cfg.cfm_wall:
+        return None                                  # two compact obstacles: a gap, FSTM's
     centre = (pi + pj) / 2.0
     target = centre + cfg.cfm_lookahead * tangent
     return CfmResult(left=pi, right=pj, centre=centre, target=target, width=width)
+
+
+def wall_length(points: np.ndarray, anchor: np.ndarray, along: np.ndarray, horizon: float, link: float) -> float:
+    """How far the obstacle through ``anchor`` runs along the unit direction ``along`` within ``horizon``
+    of it: the points linked to it by steps shorter than ``link`` (a break the robot could pass ends it).
+    Measured along the passage, so the wall a door is set in (across the way) is as short as its jamb."""
+    rel = points.astype(np.float64) - anchor
+    near = rel[np.einsum("ij,ij->i", rel, rel) <= horizon * horizon]
+    if len(near) < 2:
+        return 0.0
+    d2 = ((near[:, None, :] - near[None, :, :]) ** 2).sum(axis=2)
+    linked = d2 < link * link
+    part = np.einsum("ij,ij->i", near, near).argmin() == np.arange(len(near))   # the anchor itself
+    while True:
+        grown = linked[part].any(axis=0)
+        if (grown == part).all():
+            break
+        part = grown | part
+    s = near[part] @ along
+    return float(s.max() - s.min())
