@@ -72,8 +72,8 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     if float(np.dot(tangent, ahead)) < math.hypot(ahead[0], ahead[1]) * math.cos(math.radians(cfg.cfm_heading)):
         return None                                  # the way on leaves the passage: a side door, a bend
     link = cluster_distance(cfg, robot)
-    if max(wall_length(points, pi, tangent, cfg.cfm_wall, link),
-           wall_length(points, pj, tangent, cfg.cfm_wall, link)) < cfg.cfm_wall:
+    if wall_length(points, pi, tangent, cfg.cfm_wall, link) < cfg.cfm_wall \
+            and wall_length(points, pj, tangent, cfg.cfm_wall, link) < cfg.cfm_wall:
         return None                                  # two compact obstacles: a gap, FSTM's
     centre = (pi + pj) / 2.0
     target = centre + cfg.cfm_lookahead * tangent
