@@ -239,17 +239,6 @@ def test_cfm_needs_one_wall_of_cfm_wall_along_the_passage():
     assert res is not None and res.width == pytest.approx(0.7, abs=0.02)
 
 
-def test_cfm_lets_the_module_turn_off_the_corridor():
-    """In a 0.7 m corridor CFM follows the passage while the active module's target lies within
-    cfm_heading (45 deg) of it: at 40 deg it centres, at 50 deg (a side door, the plan's bend) it yields.
-    Before, CFM followed the corridor past the plan's turn for as long as the corridor went on."""
-    corridor = np.vstack((wall(-2.0, 0.35, 3.0, 0.35), wall(-2.0, -0.35, 3.0, -0.35)))
-    for deg, centres in ((40.0, True), (50.0, False), (-50.0, False), (0.0, True)):
-        a = math.radians(deg)
-        res = contour_following(corridor, (math.cos(a), math.sin(a)), B, ROBOT)
-        assert (res is not None) == centres, deg
-
-
 def test_a_wall_ends_at_a_break_the_robot_could_pass():
     """Two 0.6 m wall pieces: 0.3 m apart they are one 1.5 m wall, 0.7 m apart (wider than
     cluster_distance) two walls of 0.6 m. Lengths run along the passage: a pole is its diameter, the

@@ -158,7 +158,6 @@ class BehaviorConfig(_Section):
     cfm_lookahead: float = Pos
     cfm_release: float = NonNeg
     cfm_wall: float = NonNeg
-    cfm_heading: float = Field(gt=0, le=90, allow_inf_nan=False)
     register_range: float = Pos
     hysteresis_cycles: int = Field(ge=1)
     replan_timeout: float = Pos

@@ -92,8 +92,6 @@ behavior:
   cfm_release: 0.10           # m added to cfm_threshold while CFM is active (hysteresis)
   cfm_wall: 1.0               # m one side of a passage must run along it for CFM (a corridor); between
                               #   shorter obstacles (poles, door jambs) FSTM's gap centre steers (0: any)
-  cfm_heading: 45.0           # deg; CFM follows the passage only while the active module's target lies
-                              #   within this of its direction (90: always)
   register_range: 3.0         # m; PRM sends the front obstacles within this distance to the planner
   hysteresis_cycles: 3        # cycles a new module must be wanted before the selector switches
   replan_timeout: 1.0         # s to wait for planner/replan

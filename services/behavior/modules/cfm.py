@@ -13,9 +13,7 @@ navigate along the centerline of the corridor"). Ours asks for a wall: at least 
 points linked to P_i, or to P_j, with no break the robot could pass: ``cluster_distance``, FSTM's own
 rule for a cluster) must run ``cfm_wall`` along the passage within ``cfm_wall`` of it. Between two compact obstacles (the poles of Fig. 7c, a door's jambs) FSTM
 already aims at the gap's middle, G_i; CFM taking over there for the half second the robot spends
-between them only handed the robot back and forth (docs/behavior.md, section 3). And CFM follows the
-passage only while the active module's target lies within ``cfm_heading`` of its direction: where the
-way on leaves it (a side door, a bend) that module steers.
+between them only handed the robot back and forth (docs/behavior.md, section 3).
 """
 
 from __future__ import annotations
@@ -66,11 +64,8 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     if width >= cfg.cfm_passage or width < 2.0 * minimum:
         return None
     tangent = np.array([d[1], -d[0]]) / width
-    ahead = np.asarray(forward, dtype=np.float64)
-    if float(np.dot(tangent, ahead)) < 0.0:
+    if float(np.dot(tangent, forward)) < 0.0:
         tangent = -tangent
-    if float(np.dot(tangent, ahead)) < math.hypot(ahead[0], ahead[1]) * math.cos(math.radians(cfg.cfm_heading)):
-        return None                                  # the way on leaves the passage: a side door, a bend
     link = cluster_distance(cfg, robot)
     if wall_length(points, pi, tangent, cfg.cfm_wall, link) < cfg.cfm_wall \
             and wall_length(points, pj, tangent, cfg.cfm_wall, link) < cfg.cfm_wall:
