@@ -184,3 +184,21 @@ def test_summary_aggregates_rates_over_all_runs():
     md = summary_markdown([ok, bad], "x", SuiteOptions(controllers=("dwa",)), 10.0)
     assert "| dwa | 2 | 50 % |" in md and "time limit" in md
     assert parse_worlds("1-3,7") == [1, 2, 3, 7]
+
+
+def test_a_reported_arrival_counts_only_where_the_truth_ends_near_the_goal():
+    """The behavior declares success from its own pose estimate; a run is a success only if the
+    simulator's truth ends within the goal's tolerance plus ARRIVAL_SLACK (a lost localizer's arrival is
+    a failure with the miss in the reason)."""
+    from zenav.run import ARRIVAL_SLACK, RunResult, judge_arrival
+
+    def run(x: float) -> RunResult:
+        r = RunResult(scenario="s", mode="lockstep", success=True, reason="goal reached")
+        r.trajectory = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [9.0, x, 0.0, 0.0, 0.0, 0.0, 1.0]]
+        return r
+
+    near, far = run(10.0 - 0.3 - ARRIVAL_SLACK + 0.01), run(10.0 - 0.3 - ARRIVAL_SLACK - 0.01)
+    judge_arrival(near, (10.0, 0.0, 0.0), 0.3)
+    judge_arrival(far, (10.0, 0.0, 0.0), 0.3)
+    assert near.success and not near.failed
+    assert not far.success and far.failed and "stopped 0.46 m from it" in far.reason

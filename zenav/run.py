@@ -30,6 +30,8 @@ log = logging.getLogger("zenav.run")
 
 READY_TIMEOUT = 60.0       # wall s for all services to come up
 PLAN_TIMEOUT = 30.0        # wall s from the goal to its plan
+ARRIVAL_SLACK = 0.15       # m past the goal's tolerance a reported arrival may end, in truth (ours: the
+                           #   0.15 m p99 bound of the localizer issue)
 
 
 @dataclass
@@ -384,7 +386,21 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
             p.undeclare()
         session.close()
     _finish(result, recorder, end_stamp[0])
+    judge_arrival(result, scenario.goal.pose, scenario.goal.tolerance)
     return result
+
+
+def judge_arrival(result: RunResult, goal: tuple[float, ...], tolerance: float) -> None:
+    """A success is the behavior's SUCCEEDED, judged from its own pose estimate; the run counts it only if
+    the simulator's truth ends within ``tolerance`` + ``ARRIVAL_SLACK`` of the goal."""
+    if not (result.success and result.trajectory):
+        return
+    x, y = result.trajectory[-1][1:3]
+    miss = math.hypot(x - goal[0], y - goal[1])
+    if miss > tolerance + ARRIVAL_SLACK:
+        result.success, result.failed = False, True
+        result.reason = (f"the behavior reported the goal reached, but the robot stopped {miss:.2f} m from it "
+                         f"(tolerance {tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m): its pose estimate was off")
 
 
 def _finish(result: RunResult, rec: Recorder, end_stamp: float | None) -> None:
