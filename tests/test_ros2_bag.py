@@ -75,7 +75,7 @@ def test_shipped_run_replays_to_its_recorded_decisions():
     assert {r.module for r in recorded} >= {"GTM", "FSTM", "CFM"}   # the run switches behaviors
     replayed = bag.replay(contents, cfg)
     n, diffs = bag.compare(recorded, replayed)
-    assert n >= 100 and diffs == []
+    assert n >= 90 and diffs == []                                # about the whole 9 s run
     assert bag.replay(contents, cfg) == replayed                  # deterministic
     # the comparison can fail: another gain gives other decisions
     other = load_config(overrides=["behavior.k1=0.2", "behavior.safety_margin=0.25"])

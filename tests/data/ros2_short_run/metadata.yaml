@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 3191024887
+    nanoseconds: 2711482861
   files:
   - duration:
-      nanoseconds: 3191024887
-    message_count: 1371
+      nanoseconds: 2711482861
+    message_count: 1180
     path: ros2_short_run.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797339322267228332
-  message_count: 1371
+      nanoseconds_since_epoch: 1797861965681764240
+  message_count: 1180
   relative_file_paths:
   - ros2_short_run.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1797339322267228332
+    nanoseconds_since_epoch: 1797861965681764240
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 113
+  - message_count: 98
     topic_metadata:
       name: /zenav/base/cmd
       offered_qos_profiles:
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
       type: zenav_msgs/msg/Msgpack
       type_description_hash: 
         RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
-  - message_count: 113
+  - message_count: 98
     topic_metadata:
       name: /cmd_vel
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PolygonStamped
       type_description_hash: 
         RIHS01_b7cf07932f1523d4b4088075945c1a0141f7cd21da87cc940fc61652e9138b46
-  - message_count: 6
+  - message_count: 5
     topic_metadata:
       name: /zenav/motor_bridge/status
       offered_qos_profiles:
@@ -111,76 +111,7 @@ rosbag2_bagfile_information:
       type: zenav_msgs/msg/Msgpack
       type_description_hash: 
         RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
-  - message_count: 115
-    topic_metadata:
-      name: /zenav/odom
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 4294967295
-          sec: 2147483647
-        depth: 10
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 4294967295
-          sec: 2147483647
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 4294967295
-          sec: 2147483647
-        reliability: reliable
-      serialization_format: cdr
-      type: zenav_msgs/msg/Msgpack
-      type_description_hash: 
-        RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
-  - message_count: 115
-    topic_metadata:
-      name: /odom
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 4294967295
-          sec: 2147483647
-        depth: 10
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 4294967295
-          sec: 2147483647
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 4294967295
-          sec: 2147483647
-        reliability: reliable
-      serialization_format: cdr
-      type: nav_msgs/msg/Odometry
-      type_description_hash: 
-        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 342
-    topic_metadata:
-      name: /tf
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 4294967295
-          sec: 2147483647
-        depth: 10
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 4294967295
-          sec: 2147483647
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 4294967295
-          sec: 2147483647
-        reliability: reliable
-      serialization_format: cdr
-      type: tf2_msgs/msg/TFMessage
-      type_description_hash: 
-        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
-  - message_count: 115
+  - message_count: 99
     topic_metadata:
       name: /zenav/pose
       offered_qos_profiles:
@@ -203,6 +134,75 @@ rosbag2_bagfile_information:
       type: zenav_msgs/msg/Msgpack
       type_description_hash: 
         RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
+  - message_count: 294
+    topic_metadata:
+      name: /tf
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: tf2_msgs/msg/TFMessage
+      type_description_hash: 
+        RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087
+  - message_count: 99
+    topic_metadata:
+      name: /zenav/odom
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: zenav_msgs/msg/Msgpack
+      type_description_hash: 
+        RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
+  - message_count: 99
+    topic_metadata:
+      name: /odom
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 4294967295
+          sec: 2147483647
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 4294967295
+          sec: 2147483647
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 4294967295
+          sec: 2147483647
+        reliability: reliable
+      serialization_format: cdr
+      type: nav_msgs/msg/Odometry
+      type_description_hash: 
+        RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
   - message_count: 1
     topic_metadata:
       name: /zenav/goal
@@ -272,7 +272,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Path
       type_description_hash: 
         RIHS01_1957a5bb3cee5da65c4e52e52b65a93df227efce4c20f8458b36e73066ca334b
-  - message_count: 112
+  - message_count: 96
     topic_metadata:
       name: /zenav/scan
       offered_qos_profiles:
@@ -295,7 +295,7 @@ rosbag2_bagfile_information:
       type: zenav_msgs/msg/Msgpack
       type_description_hash: 
         RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
-  - message_count: 112
+  - message_count: 96
     topic_metadata:
       name: /scan
       offered_qos_profiles:
@@ -318,7 +318,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/LaserScan
       type_description_hash: 
         RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828
-  - message_count: 112
+  - message_count: 96
     topic_metadata:
       name: /zenav/behavior/state
       offered_qos_profiles:
@@ -341,7 +341,7 @@ rosbag2_bagfile_information:
       type: zenav_msgs/msg/Msgpack
       type_description_hash: 
         RIHS01_f71eefeba6b346ce67cc0c3fcc453291220d5926187dcfd48c0b4e36607efb4e
-  - message_count: 112
+  - message_count: 96
     topic_metadata:
       name: /zenav/behavior
       offered_qos_profiles:
