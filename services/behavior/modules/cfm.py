@@ -11,9 +11,10 @@ instead of turning toward a point beside it.
 The paper's CFM is for a corridor ("When the robot moves in a narrow corridor ... CFM makes the robot
 navigate along the centerline of the corridor"). Ours asks for a wall: at least one side's obstacle (the
 points linked to P_i, or to P_j, with no break the robot could pass: ``cluster_distance``, FSTM's own
-rule for a cluster) must run ``cfm_wall`` along the passage within ``cfm_wall`` of it. Between two compact obstacles (the poles of Fig. 7c, a door's jambs) FSTM
-already aims at the gap's middle, G_i; CFM taking over there for the half second the robot spends
-between them only handed the robot back and forth (docs/behavior.md, section 3).
+rule for a cluster) must run ``cfm_wall`` along the passage within ``cfm_wall`` of it. Between two
+compact obstacles (the poles of Fig. 7c, a door's jambs) FSTM already aims at the gap's middle, G_i;
+CFM taking over there for the half second the robot spends between them only handed the robot back and
+forth (docs/behavior.md, section 3).
 """
 
 from __future__ import annotations
