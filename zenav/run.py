@@ -385,8 +385,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         for p in publishers.values():
             p.undeclare()
         session.close()
-    _finish(result, recorder, end_stamp[0])
-    judge_arrival(result, scenario.goal.pose, scenario.goal.tolerance)
+    _finish(result, recorder, end_stamp[0], scenario.goal.pose, scenario.goal.tolerance)
     return result
 
 
@@ -403,7 +402,8 @@ def judge_arrival(result: RunResult, goal: tuple[float, ...], tolerance: float) 
                          f"(tolerance {tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m): its pose estimate was off")
 
 
-def _finish(result: RunResult, rec: Recorder, end_stamp: float | None) -> None:
+def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: tuple[float, ...],
+            tolerance: float) -> None:
     # One row per simulator step: while held at t = 0 the simulator repeats its state for late joiners.
     seen_steps: set[int] = set()
     truth = []
@@ -441,6 +441,7 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None) -> None:
         result.success = False
         result.reason = (f"{result.collisions} collision(s)" +
                          (f" ({result.reason})" if result.reason else ""))
+    judge_arrival(result, goal, tolerance)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
     switches = 0

@@ -80,13 +80,14 @@ def wall_length(points: np.ndarray, anchor: np.ndarray, along: np.ndarray, horiz
     """How far the obstacle through ``anchor`` runs along the unit direction ``along`` within ``horizon``
     of it: the points linked to it by steps shorter than ``link`` (a break the robot could pass ends it).
     Measured along the passage, so the wall a door is set in (across the way) is as short as its jamb."""
-    rel = points.astype(np.float64) - anchor
-    near = rel[np.einsum("ij,ij->i", rel, rel) <= horizon * horizon]
+    rel = np.asarray(points, dtype=np.float64) - anchor
+    r2 = np.einsum("ij,ij->i", rel, rel)
+    within = r2 <= horizon * horizon
+    near = rel[within]
     if len(near) < 2:
         return 0.0
-    d2 = ((near[:, None, :] - near[None, :, :]) ** 2).sum(axis=2)
-    linked = d2 < link * link
-    part = np.einsum("ij,ij->i", near, near).argmin() == np.arange(len(near))   # the anchor itself
+    linked = ((near[:, None, :] - near[None, :, :]) ** 2).sum(axis=2) < link * link
+    part = r2[within].argmin() == np.arange(len(near))          # the anchor itself
     while True:
         grown = linked[part].any(axis=0)
         if (grown == part).all():
