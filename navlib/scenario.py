@@ -182,8 +182,14 @@ class Corridor(_Model):
 
 
 class GoalSpec(_Model):
+    """Where the robot is sent. ``tolerance`` goes to the stack with the goal: it stops within it of the
+    goal by its own pose estimate, and the run counts if the truth agrees (within tolerance + 0.15 m).
+    ``success_radius`` is a benchmark's judge instead (BARN's run.py): the run ends, a success, the first
+    moment the robot's true centre is within it, whatever the stack believes or is still doing."""
+
     pose: XYYaw
     tolerance: Positive = 0.3
+    success_radius: Positive | None = None
 
 
 class Scenario(_Model):

@@ -40,7 +40,7 @@ def test_barn_world_0_has_the_readme_geometry():
     # task
     assert s.robot.start == pytest.approx((-2.25, 3.0, math.pi / 2))
     assert s.goal.pose[:2] == pytest.approx((-2.25, 13.0))
-    assert s.goal.tolerance == 1.0 and s.time_limit == 100.0
+    assert s.goal.success_radius == 1.0 and s.time_limit == 100.0
 
 
 @needs_data
@@ -190,6 +190,7 @@ def test_a_reported_arrival_counts_only_where_the_truth_ends_near_the_goal():
     """The behavior declares success from its own pose estimate; a run is a success only if the
     simulator's truth ends within the goal's tolerance plus ARRIVAL_SLACK (a lost localizer's arrival is
     a failure with the miss in the reason)."""
+    from navlib.scenario import GoalSpec
     from zenav.run import ARRIVAL_SLACK, RunResult, judge_arrival
 
     def run(x: float) -> RunResult:
@@ -197,8 +198,38 @@ def test_a_reported_arrival_counts_only_where_the_truth_ends_near_the_goal():
         r.trajectory = [[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], [9.0, x, 0.0, 0.0, 0.0, 0.0, 1.0]]
         return r
 
+    goal = GoalSpec(pose=(10.0, 0.0, 0.0), tolerance=0.3)
     near, far = run(10.0 - 0.3 - ARRIVAL_SLACK + 0.01), run(10.0 - 0.3 - ARRIVAL_SLACK - 0.01)
-    judge_arrival(near, (10.0, 0.0, 0.0), 0.3)
-    judge_arrival(far, (10.0, 0.0, 0.0), 0.3)
+    judge_arrival(near, goal)
+    judge_arrival(far, goal)
     assert near.success and not near.failed
     assert not far.success and far.failed and "stopped 0.46 m from it" in far.reason
+
+
+def _recorded(xs: list[float], collide_at: int | None = None):
+    """A recorder's worth of truth: the robot on the x axis at ``xs``, one step per 0.1 s."""
+    from types import SimpleNamespace
+
+    from schemas import Pose, SimTruth
+
+    truth = [SimTruth(stamp=0.1 * i, step=i, pose=Pose(x=x, y=0.0, yaw=0.0), clearance=0.5,
+                      collisions=int(collide_at is not None and i >= collide_at)) for i, x in enumerate(xs)]
+    return SimpleNamespace(truth=truth, states=[], poses=[])
+
+
+def test_a_success_radius_ends_the_run_at_the_first_true_step_inside_it():
+    """BARN's judge: the run is a success at the first step the true centre is within the radius, even
+    if the stack goes on (and here hits something afterwards); a stack that stops outside it fails."""
+    from navlib.scenario import GoalSpec
+    from zenav.run import RunResult, _finish
+
+    goal = GoalSpec(pose=(10.0, 0.0, 0.0), tolerance=0.3, success_radius=1.0)
+    passing = RunResult(scenario="s", mode="lockstep", failed=True, reason="stuck")
+    _finish(passing, _recorded([7.0, 8.0, 8.95, 9.05, 9.5, 9.8], collide_at=5), 0.5, goal)
+    assert passing.success and not passing.failed and passing.collisions == 0
+    assert len(passing.trajectory) == 4 and abs(passing.time - 0.3) < 1e-9     # 9.05 is the first inside
+    assert "success radius" in passing.reason
+
+    short = RunResult(scenario="s", mode="lockstep", success=True, reason="goal reached")
+    _finish(short, _recorded([7.0, 8.0, 8.9, 8.95]), 0.3, goal)      # believed itself there at 8.95
+    assert not short.success and short.failed and "stopped 1.05 m from it" in short.reason

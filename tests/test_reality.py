@@ -256,7 +256,7 @@ def test_barn_under_challenge_conditions_gives_the_planner_no_obstacle_at_t0():
     assert "planner.learn_from_local_map=true" in case.overrides
     assert "sim.pose_source=odom" in case.overrides
     assert scen.robot.profile == "jackal" and scen.laser.profile == "ust10"
-    assert scen.goal.tolerance == 1.0 and scen.time_limit == 100.0
+    assert scen.goal.success_radius == 1.0 and scen.time_limit == 100.0
     known = suite_cases(["barn-test"], data_dir=str(SHARED_DATA), worlds=[0])[0].scenario
     assert (known.planner_grid(0.05).data == 100).any()            # the known-map variant keeps its map
 

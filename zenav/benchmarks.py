@@ -56,7 +56,8 @@ BARN_ORIGIN = (-4.425, 5.175)          # centre of cell (0, 0), Gazebo frame
 BARN_PATH_ORIGIN = (-4.575, 5.075)     # the reference paths' (row, col) -> Gazebo offset
 BARN_START = (-2.25, 3.0, math.pi / 2)
 BARN_GOAL = (-2.25, 13.0, math.pi / 2)
-BARN_SUCCESS_RADIUS = 1.0
+BARN_SUCCESS_RADIUS = 1.0             # the judge's, on the true centre (run.py ends the run there)
+BARN_STACK_TOLERANCE = 0.3            # m; ours: the project default the stack gets with the goal
 BARN_TIME_LIMIT = 100.0
 BARN_REFERENCE_SPEED = 2.0             # m/s: T_opt = reference length / 2 m/s
 BARN_TEST_EVERY = 6
@@ -116,7 +117,9 @@ def barn_cylinders(data_dir: str | os.PathLike, index: int) -> np.ndarray:
 
 def barn_scenario(data_dir: str | os.PathLike, index: int, *, laser: str = "urg04lx", seed: int = 0,
                   noise: float = 0.01, dropout: float = 0.0) -> Scenario:
-    """BARN world ``index`` as a scenario (geometry, start, goal, 1 m success radius, 100 s limit)."""
+    """BARN world ``index`` as a scenario (geometry, start, goal, 100 s limit). As in the challenge's
+    run.py the run ends, a success, when the robot's true centre comes within 1 m of the goal; the stack
+    itself is sent the goal point with the project's 0.3 m tolerance, as an entrant's stack would be."""
     cyl = barn_cylinders(data_dir, index)
     split = "test" if index % BARN_TEST_EVERY == 0 else "train"
     return Scenario.model_validate({
@@ -124,7 +127,7 @@ def barn_scenario(data_dir: str | os.PathLike, index: int, *, laser: str = "urg0
         "description": f"BARN world {index} ({split} split), {len(cyl)} cylinders of r {BARN_RADIUS} m",
         "world": {"cylinders": [{"at": [float(x), float(y)], "radius": float(r)} for x, y, r in cyl]},
         "robot": {"start": list(BARN_START)},
-        "goal": {"pose": list(BARN_GOAL), "tolerance": BARN_SUCCESS_RADIUS},
+        "goal": {"pose": list(BARN_GOAL), "tolerance": BARN_STACK_TOLERANCE, "success_radius": BARN_SUCCESS_RADIUS},
         "laser": {"profile": laser, "noise": noise, "dropout": dropout},
         "seed": seed,
         "time_limit": BARN_TIME_LIMIT,

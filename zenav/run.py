@@ -23,7 +23,7 @@ from services.runtime.config import ConfigError, load_config
 from services.runtime.zconfig import ZenohOptions
 from navlib.geometry import path_length
 from zenav.health import alive_services
-from navlib.scenario import Scenario
+from navlib.scenario import GoalSpec, Scenario
 from zenav.supervisor import LOCALIZER, Supervisor
 
 log = logging.getLogger("zenav.run")
@@ -337,6 +337,11 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
                 result.failed = True
                 result.reason = recorder.world_resets[0]
                 return True
+            radius = scenario.goal.success_radius
+            if radius is not None and truth is not None and \
+                    math.hypot(truth.pose.x - gx, truth.pose.y - gy) <= radius:
+                end_stamp[0] = truth.stamp       # the judge's verdict; _finish finds the first such step
+                return True
             with recorder.lock:
                 terminal = recorder.terminal
             if terminal is not None and terminal.goal_id == goal_id:
@@ -385,25 +390,35 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         for p in publishers.values():
             p.undeclare()
         session.close()
-    _finish(result, recorder, end_stamp[0], scenario.goal.pose, scenario.goal.tolerance)
+    _finish(result, recorder, end_stamp[0], scenario.goal)
     return result
 
 
-def judge_arrival(result: RunResult, goal: tuple[float, ...], tolerance: float) -> None:
+def judge_arrival(result: RunResult, goal: GoalSpec) -> None:
     """A success is the behavior's SUCCEEDED, judged from its own pose estimate; the run counts it only if
-    the simulator's truth ends within ``tolerance`` + ``ARRIVAL_SLACK`` of the goal."""
+    the simulator's truth ends within ``tolerance`` + ``ARRIVAL_SLACK`` of the goal, or within the
+    ``success_radius`` of a benchmark that judges by it."""
     if not (result.success and result.trajectory):
         return
     x, y = result.trajectory[-1][1:3]
-    miss = math.hypot(x - goal[0], y - goal[1])
-    if miss > tolerance + ARRIVAL_SLACK:
+    miss = math.hypot(x - goal.pose[0], y - goal.pose[1])
+    bound, why = ((goal.success_radius, "the success radius") if goal.success_radius is not None else
+                  (goal.tolerance + ARRIVAL_SLACK, f"tolerance {goal.tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m"))
+    if miss > bound:
         result.success, result.failed = False, True
         result.reason = (f"the behavior reported the goal reached, but the robot stopped {miss:.2f} m from it "
-                         f"(tolerance {tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m): its pose estimate was off")
+                         f"({why}: {bound:.2f} m): its pose estimate was off")
 
 
-def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: tuple[float, ...],
-            tolerance: float) -> None:
+def first_within(xy: np.ndarray, goal: GoalSpec) -> int | None:
+    """The first row of ``xy`` (N x 2, the true centre) within the goal's success radius, or None."""
+    if goal.success_radius is None or not len(xy):
+        return None
+    inside = np.flatnonzero(np.hypot(xy[:, 0] - goal.pose[0], xy[:, 1] - goal.pose[1]) <= goal.success_radius)
+    return int(inside[0]) if len(inside) else None
+
+
+def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: GoalSpec) -> None:
     # One row per simulator step: while held at t = 0 the simulator repeats its state for late joiners.
     seen_steps: set[int] = set()
     truth = []
@@ -417,6 +432,14 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: tup
             truth.append(t)
     if not truth:
         return
+    arrived = first_within(np.array([[t.pose.x, t.pose.y] for t in truth]), goal)
+    if arrived is not None:
+        # The judge ends the run at the first step the true centre is within its radius (BARN's run.py
+        # polls Gazebo's model state); what the stack did or believed after that is not part of it.
+        truth = truth[:arrived + 1]
+        result.success, result.failed, result.timeout = True, False, False
+        result.reason = (f"the robot's true centre came within the success radius "
+                         f"({goal.success_radius:.2f} m) of the goal")
     # Behavior states in stamp order, so each truth row gets the module active at its time.
     states = sorted(rec.states, key=lambda s: s.stamp)
     st_stamps = np.array([s.stamp for s in states])
@@ -441,7 +464,7 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: tup
         result.success = False
         result.reason = (f"{result.collisions} collision(s)" +
                          (f" ({result.reason})" if result.reason else ""))
-    judge_arrival(result, goal, tolerance)
+    judge_arrival(result, goal)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
     switches = 0
