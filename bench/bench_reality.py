@@ -2,7 +2,7 @@
 
 - odometry drift: drive 10 m straight at 0.5 m/s (and a 10 m square-ish loop of 2.5 m sides), stop, and
   report odometry's position error as % of the distance, over ``--seeds`` seeds, for the systematic
-  error alone, the random slip alone, and both;
+  error alone, the random slip alone, and both, with the heading from the wheels or from an IMU;
 - base step response: time to 63 % of a 0.4 m/s step with the profile's limits;
 - laser: the scan's age when published.
 
@@ -59,9 +59,12 @@ def main() -> None:
     variants = {"systematic only": ["sim.odometry.alpha=[0,0,0,0]"],
                 "slip only": ["sim.odometry.left_radius_error=0", "sim.odometry.right_radius_error=0",
                               "sim.odometry.track_error=0"],
-                "both (realistic)": []}
+                "both (realistic)": [],
+                "both, heading wheels": ["sim.odometry.heading=wheels"],
+                "both, heading imu": ["sim.odometry.heading=imu", "sim.odometry.imu_heading_bias=0.005",
+                                      "sim.odometry.imu_heading_noise=0.005"]}
     print(f"odometry error after the drive, % of the distance ({args.seeds} seeds, profile {args.profile})")
-    print(f"{'':<18} {'10 m straight: mean':>20} {'p90':>6} {'max':>6}   "
+    print(f"{'':<20} {'10 m straight: mean':>20} {'p90':>6} {'max':>6}   "
           f"{'4 x 2.5 m square: mean':>23} {'p90':>6} {'max':>6}")
     for name, extra in variants.items():
         cfg = load_config(overrides=base + extra)
@@ -69,7 +72,7 @@ def main() -> None:
         for square in (False, True):
             e = np.array([drive(cfg, s, square) for s in range(args.seeds)])
             row += [e.mean(), np.percentile(e, 90), e.max()]
-        print(f"{name:<18} {row[0]:>20.2f} {row[1]:>6.2f} {row[2]:>6.2f}   "
+        print(f"{name:<20} {row[0]:>20.2f} {row[1]:>6.2f} {row[2]:>6.2f}   "
               f"{row[3]:>23.2f} {row[4]:>6.2f} {row[5]:>6.2f}")
     cfg = load_config(overrides=base)
     b = BaseDynamics(cfg.sim.base, cfg.robot)

@@ -62,6 +62,35 @@ def test_odometry_drifts_a_few_percent_over_10m_under_realistic():
     assert len(set(errs)) == len(errs)               # the slip is random: every seed drifts differently
 
 
+def weave(config, seed: int) -> tuple[float, float]:
+    """Slalom 20 s at 1.5 m/s, turning +-2.5 rad/s (a BARN run's kind of motion); odometry's final
+    (heading error in rad, position error in m)."""
+    sim = Simulation(OPEN.model_copy(update={"seed": seed}), config)
+    for k in range(200):
+        sim.command(1.5, 2.5 * math.sin(2 * math.pi * k / 20))
+        sim.advance(0.1)
+    odom, truth = sim.odom_pose(), sim.pose
+    sim.close()
+    yaw_err = abs(math.remainder(odom[2] - truth[2], 2 * math.pi))
+    return yaw_err, math.hypot(odom[0] - truth[0], odom[1] - truth[1])
+
+
+def test_an_imu_fused_heading_holds_where_the_wheels_heading_drifts():
+    """The Jackal's EKF takes its heading from the IMU: the heading error stays at the IMU's bias and
+    noise (0.005 rad each) however much the robot turns, where the wheels' own heading drifts with every
+    turn; the position error shrinks with it."""
+    c = cfg("robot.profile=jackal", "sim.conditions=realistic", "sim.odometry.imu_heading_bias=0.005",
+            "sim.odometry.imu_heading_noise=0.005")
+    assert c.sim.odometry.heading == "imu"                     # the Jackal profile's own
+    wheels = c.model_copy(update={"sim": c.sim.model_copy(update={
+        "odometry": c.sim.odometry.model_copy(update={"heading": "wheels"})})})
+    imu = [weave(c, seed) for seed in range(6)]
+    whl = [weave(wheels, seed) for seed in range(6)]
+    assert max(e for e, _ in imu) < 6 * math.hypot(0.005, 0.005), imu
+    assert np.mean([e for e, _ in whl]) > 3 * np.mean([e for e, _ in imu]), (whl, imu)
+    assert np.mean([d for _, d in whl]) > 2 * np.mean([d for _, d in imu]), (whl, imu)
+
+
 # --- the base --------------------------------------------------------------------------------------------
 def base(*items: str) -> BaseDynamics:
     c = cfg("sim.conditions=realistic", *items)

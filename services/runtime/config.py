@@ -294,6 +294,12 @@ class SimOdometryConfig(_Section):
     right_radius_error: float = Field(gt=-0.5, lt=0.5)
     track_error: float = Field(gt=-0.5, lt=0.5)          # fraction: true track = nominal * (1 + e)
     alpha: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)   # Thrun et al. alpha1..alpha4
+    # Where the odometry's heading comes from: the wheels (their difference, with the track error and the
+    # slip above), or an IMU fused in (a robot_localization EKF trusting the IMU's yaw): the true heading
+    # plus a per-run bias and white noise per report, the wheels giving only the distance travelled.
+    heading: Literal["wheels", "imu"] = "wheels"
+    imu_heading_bias: float = NonNeg     # rad, sigma of the per-run bias (imu only)
+    imu_heading_noise: float = NonNeg    # rad, sigma per report (imu only)
 
 
 class SimLaserConfig(_Section):

@@ -240,6 +240,10 @@ sim:
     right_radius_error: 0.0
     track_error: 0.0          # fraction; true track = nominal x (1 + error)
     alpha: [0.0, 0.0, 0.0, 0.0]   # Thrun, Burgard, Fox ch. 5 odometry motion model, per report
+    heading: wheels           # wheels | imu: the heading from an IMU fused in (an EKF trusting its yaw);
+                              #   the wheels then give only the distance travelled
+    imu_heading_bias: 0.0     # rad sigma of the IMU heading's per-run bias (heading: imu)
+    imu_heading_noise: 0.0    # rad sigma per report (heading: imu)
   laser:
     enabled: false            # false: the scenario's noise and dropout, no latency
     latency: 0.1              # s from measurement (the scan's stamp) to delivery

@@ -37,6 +37,10 @@ robot_profiles:
       track: 0.37559
     sim:
       base: {latency: 0.02, time_constant: 0.05}   # ours: a 50 Hz controller (control.yaml publish_rate)
+      # jackal_control robot_localization.yaml: the EKF fuses the IMU's yaw (imu0_config) with the wheels'
+      # velocities. jackal_description jackal.gazebo (the BARN Jackal): hector IMU, headingDrift 0.005,
+      # headingGaussianNoise 0.005 rad; read here as the bias's sigma and the noise's (with odometry on).
+      odometry: {heading: imu, imu_heading_bias: 0.005, imu_heading_noise: 0.005}
       # Hokuyo UST-10LX: 25 ms per turn (40 Hz), 270 of 360 deg -> 19 ms sweep; latency ours (two turns)
       laser: {latency: 0.05, sweep_time: 0.019}
 

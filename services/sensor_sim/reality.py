@@ -10,7 +10,8 @@ off in the ``ideal`` conditions (``sim.*.enabled: false``) and then returns its 
 - :class:`WheelOdometry`: the encoders of wheels whose true radii and track differ from the nominal
   ones by a fraction, plus random slip drawn per encoder report from the odometry motion model of
   Thrun, Burgard and Fox (*Probabilistic Robotics*, 2005, ch. 5.4, ``sample_motion_model_odometry``,
-  alpha1..alpha4).
+  alpha1..alpha4). With ``heading: imu`` the heading is an IMU's instead (true + per-run bias + noise),
+  as on a base whose EKF fuses its IMU's yaw (the Jackal's robot_localization.yaml).
 - :class:`NoisyPose`: truth plus a per-run bias and white noise, sampled at ``rate`` and delivered
   ``latency`` after its stamp (an external localizer).
 - :class:`History`: the recent true poses and moving-obstacle positions by time, so a scan can be cast
@@ -99,9 +100,13 @@ class WheelOdometry:
         self.pose: Pose = (0.0, 0.0, 0.0)        # at the last encoder report
         self.partial: Pose = (0.0, 0.0, 0.0)     # the increment since, in the frame of ``pose``
         self.since_report = 0.0
+        self.imu = cfg.enabled and cfg.heading == "imu"
+        self.true_yaw = 0.0                      # the true heading change since the start (imu only)
+        self.imu_bias = cfg.imu_heading_bias * float(rng.standard_normal()) if self.imu else 0.0
 
     def step(self, v: float, w: float, h: float) -> None:
         """The base truly moved at (v, w) for ``h`` s; integrate what its encoders say."""
+        self.true_yaw += w * h
         if self.cfg.enabled:
             # True wheel ground speeds -> encoder turns -> speeds at the nominal radii and track.
             left = (v - w * self.true_half_track) / (1.0 + self.cfg.left_radius_error)
@@ -116,7 +121,13 @@ class WheelOdometry:
         dx, dy, dth = self.partial
         if self.cfg.enabled and any(self.cfg.alpha):
             dx, dy, dth = self._slip(dx, dy, dth)
-        self.pose = compose(self.pose, (dx, dy, dth))
+        if self.imu:
+            # The wheels' displacement, turned by the fused heading; the heading itself is the IMU's.
+            x, y, _ = compose(self.pose, (dx, dy, 0.0))
+            noise = self.cfg.imu_heading_noise * float(self.rng.standard_normal())
+            self.pose = (x, y, float(wrap(self.true_yaw + self.imu_bias + noise)))
+        else:
+            self.pose = compose(self.pose, (dx, dy, dth))
         self.partial = (0.0, 0.0, 0.0)
         self.since_report = 0.0
 
