@@ -578,3 +578,33 @@ def test_a_footprint_that_cannot_turn_on_the_spot_stops_instead():
     core.set_goal((0.0, -3.0, 0.0), 0.3, "right")
     d = core.step(0.0, (0.0, 0.0, 0.0), posts * (0.26 / 0.31), CELL)
     assert d.module == Module.GTM and d.linear == 0.0 and d.angular < 0.0
+
+
+def test_a_point_at_the_side_ahead_of_the_axle_is_escaped_by_the_least_turn_away_from_it():
+    """The 0.5 m robot touching a door jamb at its left, just ahead of its axle (MRPB office01add_2's
+    wedge): straight ahead presses into it, so v = 0 whatever the target. The least turn that frees the
+    way is 15 deg to the right (the jamb point goes behind the axle at atan(0.06 / 0.24) = 14 deg), in 5
+    deg steps; with a wall across 0.28 m ahead of every such heading there is none (escape_front 0.3 m),
+    and with escape_front 0.25 m there is again."""
+    from services.behavior.modules.common import escape_turn, front_distance, strip_width
+    jamb = np.array([[0.06, 0.24], [0.0, 0.25], [-0.1, 0.25], [-0.2, 0.25]])
+    assert front_distance(jamb, strip_width(B, ROBOT), ROBOT.radius, 3.0) <= B.stop_distance
+    assert escape_turn(jamb, (1.0, 0.0), B, ROBOT) == pytest.approx(math.radians(-15))
+    assert escape_turn(jamb, (1.0, 0.3), B, ROBOT) == pytest.approx(math.radians(-15))    # target left: still
+    mirror = jamb * [1, -1]
+    assert escape_turn(mirror, (1.0, 0.0), B, ROBOT) == pytest.approx(math.radians(15))
+    bearings = np.radians(np.linspace(-80, 80, 161))
+    across = np.column_stack((np.cos(bearings), np.sin(bearings))) * (ROBOT.radius + 0.28)
+    assert escape_turn(np.vstack((jamb, across)), (1.0, 0.0), B, ROBOT) is None
+    assert escape_turn(np.vstack((jamb, across)), (1.0, 0.0), B.model_copy(update={"escape_front": 0.25}),
+                       ROBOT) is not None
+
+
+def test_blocked_at_the_side_the_core_turns_away_instead_of_standing_still():
+    """The same jamb in a whole decision: the robot stands (v = 0) and turns clockwise, saying why."""
+    core = BehaviorCore(CFG)
+    pose = (0.0, 0.0, 0.0)
+    core.set_goal((5.0, 0.0, 0.0), 0.3, "g")
+    jamb = np.array([[0.06, 0.24], [0.0, 0.25], [-0.1, 0.25], [-0.2, 0.25]])
+    d = steps(core, pose, jamb, 3)[-1]
+    assert d.linear == 0.0 and d.angular < 0.0 and "blocked at the side" in d.reason

@@ -20,8 +20,8 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, drive_to, finite_points, front_distance, nearest_clearance, safe_turn,
-                             strip_width, warm_up, wrap)
+from .modules.common import (STOP, Command, drive_to, escape_turn, finite_points, front_distance, nearest_clearance,
+                             safe_turn, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -210,6 +210,14 @@ class BehaviorCore(GoalHolder):
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
             command = STOP if target is None else drive_to(target, front, clearance, self.b, self.robot)
+            if target is not None and command.linear == 0.0 and front <= self.b.stop_distance and \
+                    self.module != Module.WM and \
+                    abs(math.atan2(target[1], target[0])) <= self.b.turn_in_place:
+                turn = escape_turn(pts, target, self.b, self.robot)
+                if turn is not None:                   # a point at the side blocks the way ahead
+                    w = max(-self.robot.max_angular, min(self.robot.max_angular, self.b.heading_gain * turn))
+                    command = Command(0.0, w)
+                    reason = f"blocked at the side: turning {math.degrees(turn):+.0f} deg to clear it; " + reason
             if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
                 w = safe_turn(pts, command.angular, self.b, self.robot)
                 if w == 0.0:

@@ -141,6 +141,7 @@ class BehaviorConfig(_Section):
     front_width: float = Pos
     stop_distance: float = NonNeg
     slow_distance: float = Pos
+    escape_front: float = Pos
     heading_gain: float = Pos
     turn_in_place: float = Pos
     k1: float = NonNeg

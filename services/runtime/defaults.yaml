@@ -66,6 +66,9 @@ behavior:
                               #   (the robot's diameter: what it sweeps driving straight)
   stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here
   slow_distance: 1.0          # m between the robot's edge and the obstacle ahead: full speed beyond
+  escape_front: 0.3           # m; stopped by a point at its side with the target ahead, the robot turns on
+                              #   the spot by the least angle (within turn_in_place, target kept ahead)
+                              #   after which the front distance is this (ours: a few cycles of creeping)
   reaction_time: 0.35         # s from an obstacle's light to the base's first braking (ours: the realistic
                               #   laser's 0.1 s age + one 0.1 s cycle + the base's 0.05 s latency and 0.1 s
                               #   time constant); v also stays low enough to stop at robot.max_linear_accel

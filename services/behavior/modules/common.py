@@ -118,6 +118,31 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
     return Command(max(robot.min_linear, min(robot.max_linear, v)), w)
 
 
+ESCAPE_STEP = math.radians(5.0)      # the escape turn's search step (ours)
+
+
+def escape_turn(points: np.ndarray, target: tuple[float, float] | np.ndarray, cfg: BehaviorConfig,
+                robot: RobotConfig) -> float | None:
+    """Stopped with its front distance at ``stop_distance`` while the target is ahead (a point at the
+    robot's side, ahead of its axle: driving straight would press into it, and v is 0 for ever), the
+    least turn on the spot (rad, + left), in steps of 5 deg up to ``turn_in_place``, after which the
+    front distance is at least ``escape_front`` and the target is still within 90 deg; the target's side
+    first at equal angles. None if no such turn exists. ``points``: finite N x 2, base frame."""
+    bearing = math.atan2(float(target[1]), float(target[0]))
+    width, radius = strip_width(cfg, robot), robot.radius
+    first = 1.0 if bearing >= 0.0 else -1.0
+    for k in range(1, int(cfg.turn_in_place / ESCAPE_STEP) + 1):
+        for turn in (first * k * ESCAPE_STEP, -first * k * ESCAPE_STEP):
+            if abs(wrap(bearing - turn)) >= math.pi / 2:
+                continue
+            c, s = math.cos(turn), math.sin(turn)
+            # The points in the frame of the robot turned by ``turn``.
+            turned = np.ascontiguousarray(points @ np.array([[c, -s], [s, c]]))
+            if front_distance(turned, width, radius, cfg.escape_front) >= cfg.escape_front:
+                return turn
+    return None
+
+
 def braking_speed(distance: float, reaction: float, decel: float) -> float:
     """The highest speed from which a base that reacts after ``reaction`` seconds and then brakes at
     ``decel`` stops within ``distance``: the root of ``v reaction + v^2 / (2 decel) = distance``."""
