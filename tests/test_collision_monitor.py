@@ -165,3 +165,18 @@ def test_a_foreign_command_at_a_wall_never_reaches_contact():
         x += out.linear * dt
     gap = wall_x - x - CFG.robot.inscribed_radius
     assert 0.0 < gap <= CFG.collision_monitor.stop_distance + 0.05, gap
+
+
+def test_lockstep_judges_a_command_on_the_scan_it_answers():
+    """Lockstep holds scans by seq: a command answering a clear scan is not stopped by a later scan of
+    a wall already received, and one answering the wall's scan is; the core keeps the last 8."""
+    from services.motor_bridge.core import HELD_SCANS
+    core = MotorBridgeCore(CFG.robot, CFG.motor_bridge, CFG.collision_monitor)
+    core.base_report(0.0)
+    core.hold_scan(0.0, 1, wall(5.0))
+    core.hold_scan(0.0, 2, wall(CFG.robot.inscribed_radius + 0.01))     # the next: a wall in the stop zone
+    assert core.command(0.1, 0.1, 0.3, 0.0, scan_seq=1).linear > 0.0
+    assert core.command(0.2, 0.2, 0.3, 0.0, scan_seq=2).linear == 0.0
+    for seq in range(3, 3 + HELD_SCANS):
+        core.hold_scan(0.2, seq, wall(5.0))
+    assert 1 not in core.held_scans and len(core.held_scans) == HELD_SCANS

@@ -44,12 +44,16 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
 
+HELD_SCANS = 8       # lockstep: scans kept by seq for the command that answers them
+
+
 class MotorBridgeCore:
     def __init__(self, robot: RobotConfig, cfg: MotorBridgeConfig, monitor: CollisionMonitorConfig | None = None,
                  *, estopped: bool = False, estop_reason: str = ""):
         self.robot = robot
         self.cfg = cfg
         self.monitor = CollisionMonitor(robot, monitor) if monitor is not None else None
+        self.held_scans: dict[int, np.ndarray] = {}    # lockstep: the latest scans by seq (hold_scan)
         self.last_output = Output(0.0, 0.0, "start")
         self.last_cmd_at: float | None = None     # receive clock of the last accepted command
         self.base_time: float | None = None       # the base's latest reported time (stream clock)
@@ -64,8 +68,12 @@ class MotorBridgeCore:
         """The base reported its time ``stamp`` (a restarted simulator may go back to 0)."""
         self.base_time = stamp
 
-    def command(self, now: float, stamp: float, linear: float, angular: float) -> Output | None:
-        """A cmd_vel received at ``now`` (receive clock): the base command to send, or None if dropped."""
+    def command(self, now: float, stamp: float, linear: float, angular: float, scan_seq: int = -1) -> Output | None:
+        """A cmd_vel received at ``now`` (receive clock): the base command to send, or None if dropped.
+        A command answering a scan held by :meth:`hold_scan` (``scan_seq``) is judged on that scan."""
+        held = self.held_scans.get(scan_seq)
+        if held is not None and self.monitor is not None:
+            self.monitor.scan(now, held)
         why = self._reject(stamp, linear, angular)
         if why:
             self.dropped[why] += 1
@@ -101,6 +109,16 @@ class MotorBridgeCore:
         if checked is out:
             return None
         return self._emit(checked)
+
+    def hold_scan(self, now: float, seq: int, points: np.ndarray) -> None:
+        """Lockstep: the world stands still until scan ``seq`` is answered, and the command answering it
+        is judged on it, whichever of the scan and an older command arrives first (runs stay
+        deterministic). The newest scan also stands for a command that answers none held."""
+        self.held_scans[seq] = points
+        while len(self.held_scans) > HELD_SCANS:
+            self.held_scans.pop(next(iter(self.held_scans)))
+        if self.monitor is not None:
+            self.monitor.scan(now, points)
 
     def _monitored(self, now: float, out: Output) -> Output:
         if self.monitor is None:

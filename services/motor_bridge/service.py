@@ -23,7 +23,6 @@ from services.runtime.state_store import StateError, StateStore
 from .collision_monitor import scan_points
 from .core import MotorBridgeCore, Output
 
-HELD_SCANS = 8       # lockstep: scans kept by seq for the command that answers them
 POLL_PERIOD = 0.02     # s between reads of a hardware backend
 STATUS_PERIOD = 0.5    # s between status messages (and on every change of the e-stop)
 ESTOP_RECORD = "estop"
@@ -34,7 +33,6 @@ class MotorBridgeService:
         self.node = node
         cfg = node.config
         self.clock = clock
-        self.held_scans: dict[int, object] = {}
         self.store = StateStore(node.keys.robot)
         engaged, reason = self._load_estop()
         self.core = MotorBridgeCore(cfg.robot, cfg.motor_bridge, cfg.collision_monitor,
@@ -107,26 +105,15 @@ class MotorBridgeService:
             self.node.log.warning("base stopped: %s", out.reason)
 
     def on_cmd_vel(self, cmd: VelocityCommand) -> None:
-        if self.clock == "base" and self.core.monitor is not None:
-            # Lockstep: the monitor judges the command on the scan it answers, whichever of the two this
-            # process happened to dispatch first (runs stay deterministic).
-            pts = self.held_scans.get(cmd.scan_seq)
-            if pts is not None:
-                self.core.monitor.scan(self.now(), pts)
-        out = self.core.command(self.now(), cmd.stamp, cmd.linear, cmd.angular)
+        out = self.core.command(self.now(), cmd.stamp, cmd.linear, cmd.angular, cmd.scan_seq)
         if out is not None:
             self.send(out, cmd.stamp, cmd.scan_seq)
 
     def on_scan(self, scan: LaserScan) -> None:
         pts = scan_points(scan.angle_min, scan.angle_increment, scan.ranges, scan.range_min, scan.range_max,
                           scan.sensor_pose.as_tuple())
-        if self.clock == "base":
-            # Lockstep: the world stands still until this scan is answered; the answer is checked on it.
-            self.held_scans[scan.seq] = pts
-            while len(self.held_scans) > HELD_SCANS:
-                self.held_scans.pop(next(iter(self.held_scans)))
-            if self.core.monitor is not None:
-                self.core.monitor.scan(self.now(), pts)   # the newest, for a command answering no held scan
+        if self.clock == "base":             # lockstep: the command that answers it is judged on it
+            self.core.hold_scan(self.now(), scan.seq, pts)
             return
         out = self.core.scan(self.now(), pts)
         if out is not None:
