@@ -214,7 +214,7 @@ def _recorded(xs: list[float], collide_at: int | None = None):
 
     truth = [SimTruth(stamp=0.1 * i, step=i, pose=Pose(x=x, y=0.0, yaw=0.0), clearance=0.5,
                       collisions=int(collide_at is not None and i >= collide_at)) for i, x in enumerate(xs)]
-    return SimpleNamespace(truth=truth, states=[], poses=[])
+    return SimpleNamespace(truth=truth, states=[], poses=[], world_resets=[])
 
 
 def test_a_success_radius_ends_the_run_at_the_first_true_step_inside_it():
@@ -233,3 +233,7 @@ def test_a_success_radius_ends_the_run_at_the_first_true_step_inside_it():
     short = RunResult(scenario="s", mode="lockstep", success=True, reason="goal reached")
     _finish(short, _recorded([7.0, 8.0, 8.9, 8.95]), 0.3, goal)      # believed itself there at 8.95
     assert not short.success and short.failed and "stopped 1.05 m from it" in short.reason
+
+    late = RunResult(scenario="s", mode="lockstep", timeout=True, reason="time limit")
+    _finish(late, _recorded([7.0, 8.0, 8.5, 9.5]), None, goal, time_limit=0.25)   # inside at 0.3 s
+    assert not late.success and late.timeout

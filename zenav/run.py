@@ -390,7 +390,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
         for p in publishers.values():
             p.undeclare()
         session.close()
-    _finish(result, recorder, end_stamp[0], scenario.goal)
+    _finish(result, recorder, end_stamp[0], scenario.goal, scenario.time_limit)
     return result
 
 
@@ -418,7 +418,8 @@ def first_within(xy: np.ndarray, goal: GoalSpec) -> int | None:
     return int(inside[0]) if len(inside) else None
 
 
-def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: GoalSpec) -> None:
+def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: GoalSpec,
+            time_limit: float = math.inf) -> None:
     # One row per simulator step: while held at t = 0 the simulator repeats its state for late joiners.
     seen_steps: set[int] = set()
     truth = []
@@ -433,6 +434,8 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
     if not truth:
         return
     arrived = first_within(np.array([[t.pose.x, t.pose.y] for t in truth]), goal)
+    if arrived is not None and (rec.world_resets or truth[arrived].stamp - truth[0].stamp > time_limit):
+        arrived = None                   # not one world, or after the time limit: no arrival to judge
     if arrived is not None:
         # The judge ends the run at the first step the true centre is within its radius (BARN's run.py
         # polls Gazebo's model state); what the stack did or believed after that is not part of it.
