@@ -608,3 +608,14 @@ def test_blocked_at_the_side_the_core_turns_away_instead_of_standing_still():
     jamb = np.array([[0.06, 0.24], [0.0, 0.25], [-0.1, 0.25], [-0.2, 0.25]])
     d = steps(core, pose, jamb, 3)[-1]
     assert d.linear == 0.0 and d.angular < 0.0 and "blocked at the side" in d.reason
+    # A polygon does not escape so, though a turn would free its strip: turning away and arcing back
+    # swings its corner into the point.
+    from services.behavior.modules.common import escape_turn, front_distance, strip_width
+    jackal = load_config(overrides=["robot.profile=jackal"])
+    side = np.array([[0.2, 0.21], [0.1, 0.22], [0.0, 0.22]])
+    assert front_distance(side, strip_width(jackal.behavior, jackal.robot), jackal.robot.radius, 3.0) \
+        <= jackal.behavior.stop_distance
+    assert escape_turn(side, (1.0, 0.0), jackal.behavior, jackal.robot) is not None
+    box = BehaviorCore(jackal)
+    box.set_goal((5.0, 0.0, 0.0), 0.3, "g")
+    assert all("blocked at the side" not in d.reason for d in steps(box, pose, side, 3))

@@ -210,8 +210,10 @@ class BehaviorCore(GoalHolder):
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
             command = STOP if target is None else drive_to(target, front, clearance, self.b, self.robot)
+            # Circles only: a box that turns away and then arcs back toward its target swings a corner
+            # into what it escaped (BARN test world 270), which the straight strip does not see.
             if target is not None and command.linear == 0.0 and front <= self.b.stop_distance and \
-                    self.module != Module.WM and \
+                    self.module != Module.WM and not self.robot.footprint and \
                     abs(math.atan2(target[1], target[0])) <= self.b.turn_in_place:
                 turn = escape_turn(pts, target, self.b, self.robot)
                 if turn is not None:                   # a point at the side blocks the way ahead
