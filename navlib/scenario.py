@@ -191,6 +191,19 @@ class GoalSpec(_Model):
     tolerance: Positive = 0.3
     success_radius: Positive | None = None
 
+    @property
+    def radius(self) -> float:
+        """The circle a run must reach: the success radius where a benchmark judges by one, else the
+        tolerance (what a plot draws)."""
+        return self.success_radius if self.success_radius is not None else self.tolerance
+
+    def within_success_radius(self, xy) -> np.ndarray:
+        """Per row of ``xy`` (N x 2, true centres): inside the success radius (all False without one)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if self.success_radius is None:
+            return np.zeros(len(xy), dtype=bool)
+        return np.hypot(xy[:, 0] - self.pose[0], xy[:, 1] - self.pose[1]) <= self.success_radius
+
 
 class Scenario(_Model):
     name: str

@@ -235,7 +235,7 @@ def picture(path: Path, scen: Scenario, result, metrics: RunMetrics) -> Path | N
              f"{metrics.path_length:.1f} m, min clearance {metrics.min_clearance:.2f} m")
     return plot_run(path, boxes=scen.boxes(), circles=scen.circles(), trajectory=traj[:, 1:3],
                     modules=result.modules, plan=np.asarray(result.plan) if result.plan else None,
-                    start=scen.robot.start, goal=scen.goal.pose, goal_tolerance=scen.goal.success_radius or scen.goal.tolerance,
+                    start=scen.robot.start, goal=scen.goal.pose, goal_tolerance=scen.goal.radius,
                     collisions=np.asarray(result.collision_points) if result.collision_points else None,
                     grid=scen.world_map(), title=title, moving=list(scen.moving))
 

@@ -82,7 +82,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         traj = np.array(result.trajectory)
         plot_run(png, boxes=scen.boxes(), circles=scen.circles(), trajectory=traj[:, 1:3], modules=result.modules,
                  plan=np.array(result.plan) if result.plan else None, start=scen.robot.start, goal=scen.goal.pose,
-                 goal_tolerance=scen.goal.success_radius or scen.goal.tolerance, collisions=np.array(result.collision_points),
+                 goal_tolerance=scen.goal.radius, collisions=np.array(result.collision_points),
                  moving=scen.moving, grid=scen.world_map(),
                  title=f"{scen.name}: {'success' if result.success else result.reason} "
                        f"({result.time:.1f} s, {result.path_length:.1f} m)")

@@ -337,9 +337,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
                 result.failed = True
                 result.reason = recorder.world_resets[0]
                 return True
-            radius = scenario.goal.success_radius
-            if radius is not None and truth is not None and \
-                    math.hypot(truth.pose.x - gx, truth.pose.y - gy) <= radius:
+            if truth is not None and scenario.goal.within_success_radius([truth.pose.x, truth.pose.y])[0]:
                 end_stamp[0] = truth.stamp       # the judge's verdict; _finish finds the first such step
                 return True
             with recorder.lock:
@@ -394,28 +392,25 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
     return result
 
 
-def judge_arrival(result: RunResult, goal: GoalSpec) -> None:
+def judge_arrival(result: RunResult, goal: GoalSpec, arrived: bool = False) -> None:
     """A success is the behavior's SUCCEEDED, judged from its own pose estimate; the run counts it only if
-    the simulator's truth ends within ``tolerance`` + ``ARRIVAL_SLACK`` of the goal, or within the
-    ``success_radius`` of a benchmark that judges by it."""
+    the simulator's truth ends within ``tolerance`` + ``ARRIVAL_SLACK`` of the goal. Where the goal has a
+    success radius the judge's verdict (``arrived``: the truth came within it) stands instead."""
     if not (result.success and result.trajectory):
         return
     x, y = result.trajectory[-1][1:3]
     miss = math.hypot(x - goal.pose[0], y - goal.pose[1])
-    bound, why = ((goal.success_radius, "the success radius") if goal.success_radius is not None else
-                  (goal.tolerance + ARRIVAL_SLACK, f"tolerance {goal.tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m"))
-    if miss > bound:
-        result.success, result.failed = False, True
-        result.reason = (f"the behavior reported the goal reached, but the robot stopped {miss:.2f} m from it "
-                         f"({why}: {bound:.2f} m): its pose estimate was off")
-
-
-def first_within(xy: np.ndarray, goal: GoalSpec) -> int | None:
-    """The first row of ``xy`` (N x 2, the true centre) within the goal's success radius, or None."""
-    if goal.success_radius is None or not len(xy):
-        return None
-    inside = np.flatnonzero(np.hypot(xy[:, 0] - goal.pose[0], xy[:, 1] - goal.pose[1]) <= goal.success_radius)
-    return int(inside[0]) if len(inside) else None
+    if goal.success_radius is not None:
+        if arrived:
+            return
+        why = f"the success radius: {goal.success_radius:.2f} m"
+    elif miss <= goal.tolerance + ARRIVAL_SLACK:
+        return
+    else:
+        why = f"tolerance {goal.tolerance:.2f} m + {ARRIVAL_SLACK:.2f} m"
+    result.success, result.failed = False, True
+    result.reason = (f"the behavior reported the goal reached, but the robot stopped {miss:.2f} m from it "
+                     f"({why}): its pose estimate was off")
 
 
 def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: GoalSpec,
@@ -433,7 +428,8 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
             truth.append(t)
     if not truth:
         return
-    arrived = first_within(np.array([[t.pose.x, t.pose.y] for t in truth]), goal)
+    inside = np.flatnonzero(goal.within_success_radius([[t.pose.x, t.pose.y] for t in truth]))
+    arrived = int(inside[0]) if len(inside) else None
     if arrived is not None and (rec.world_resets or truth[arrived].stamp - truth[0].stamp > time_limit):
         arrived = None                   # not one world, or after the time limit: no arrival to judge
     if arrived is not None:
@@ -467,7 +463,7 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
         result.success = False
         result.reason = (f"{result.collisions} collision(s)" +
                          (f" ({result.reason})" if result.reason else ""))
-    judge_arrival(result, goal)
+    judge_arrival(result, goal, arrived is not None)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
     switches = 0

@@ -213,12 +213,11 @@ class BehaviorCore(GoalHolder):
             # Circles only: a box that turns away and then arcs back toward its target swings a corner
             # into what it escaped (BARN test world 270), which the straight strip does not see.
             if target is not None and command.linear == 0.0 and front <= self.b.stop_distance and \
-                    self.module != Module.WM and not self.robot.footprint and \
-                    abs(math.atan2(target[1], target[0])) <= self.b.turn_in_place:
+                    self.module != Module.WM and not self.robot.footprint:
                 turn = escape_turn(pts, target, self.b, self.robot)
-                if turn is not None:                   # a point at the side blocks the way ahead
-                    w = max(-self.robot.max_angular, min(self.robot.max_angular, self.b.heading_gain * turn))
-                    command = Command(0.0, w)
+                if turn is not None:                   # a point at the side blocks the way ahead: the law
+                    # steers to the freeing heading (v stays 0 at this front distance)
+                    command = drive_to((math.cos(turn), math.sin(turn)), front, clearance, self.b, self.robot)
                     reason = f"blocked at the side: turning {math.degrees(turn):+.0f} deg to clear it; " + reason
             if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
                 w = safe_turn(pts, command.angular, self.b, self.robot)

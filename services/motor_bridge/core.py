@@ -53,7 +53,7 @@ class MotorBridgeCore:
         self.robot = robot
         self.cfg = cfg
         self.monitor = CollisionMonitor(robot, monitor) if monitor is not None else None
-        self.held_scans: dict[int, np.ndarray] = {}    # lockstep: the latest scans by seq (hold_scan)
+        self.held_scans: dict[int, np.ndarray] = {}    # lockstep: the latest scans' near points by seq
         self.last_output = Output(0.0, 0.0, "start")
         self.last_cmd_at: float | None = None     # receive clock of the last accepted command
         self.base_time: float | None = None       # the base's latest reported time (stream clock)
@@ -72,7 +72,7 @@ class MotorBridgeCore:
         """A cmd_vel received at ``now`` (receive clock): the base command to send, or None if dropped.
         A command answering a scan held by :meth:`hold_scan` (``scan_seq``) is judged on that scan."""
         held = self.held_scans.get(scan_seq)
-        if held is not None and self.monitor is not None:
+        if held is not None:
             self.monitor.scan(now, held)
         why = self._reject(stamp, linear, angular)
         if why:
@@ -113,12 +113,14 @@ class MotorBridgeCore:
     def hold_scan(self, now: float, seq: int, points: np.ndarray) -> None:
         """Lockstep: the world stands still until scan ``seq`` is answered, and the command answering it
         is judged on it, whichever of the scan and an older command arrives first (runs stay
-        deterministic). The newest scan also stands for a command that answers none held."""
-        self.held_scans[seq] = points
+        deterministic). The newest scan also stands for a command that answers none held. Without a
+        monitor nothing is judged, so nothing is held; the monitor's near points are held, not the scan."""
+        if self.monitor is None:
+            return
+        self.monitor.scan(now, points)
+        self.held_scans[seq] = self.monitor.points
         while len(self.held_scans) > HELD_SCANS:
             self.held_scans.pop(next(iter(self.held_scans)))
-        if self.monitor is not None:
-            self.monitor.scan(now, points)
 
     def _monitored(self, now: float, out: Output) -> Output:
         if self.monitor is None:

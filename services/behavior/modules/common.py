@@ -127,8 +127,11 @@ def escape_turn(points: np.ndarray, target: tuple[float, float] | np.ndarray, cf
     robot's side, ahead of its axle: driving straight would press into it, and v is 0 for ever), the
     least turn on the spot (rad, + left), in steps of 5 deg up to ``turn_in_place``, after which the
     front distance is at least ``escape_front`` and the target is still within 90 deg; the target's side
-    first at equal angles. None if no such turn exists. ``points``: finite N x 2, base frame."""
+    first at equal angles. None if no such turn exists, or if the target is beyond ``turn_in_place`` (the
+    law turns toward it on the spot anyway). ``points``: finite N x 2, base frame."""
     bearing = math.atan2(float(target[1]), float(target[0]))
+    if abs(bearing) > cfg.turn_in_place:
+        return None
     width, radius = strip_width(cfg, robot), robot.radius
     first = 1.0 if bearing >= 0.0 else -1.0
     for k in range(1, int(cfg.turn_in_place / ESCAPE_STEP) + 1):
