@@ -198,7 +198,9 @@ def test_a_stall_runs_the_recovery_steps_then_fails_the_goal_before_the_time_lim
     failed = [k for k, d in enumerate(ds) if d.nav_state == NavState.FAILED]
     assert failed and failed[0] * dt == pytest.approx(4 * B.progress_time, abs=dt)
     assert "no progress toward the goal" in ds[failed[0]].reason
+    assert "recovery tried: rotate, replan, replan or wait" in ds[failed[0]].reason
     assert ds[-1].nav_state == NavState.FAILED and (ds[-1].linear, ds[-1].angular) == (0.0, 0.0)
+    assert all(d.linear >= 0.0 for d in ds)          # robot.min_linear 0: it never backs up
 
 
 JACKAL_BOX = [(0.254, 0.215), (-0.254, 0.215), (-0.254, -0.215), (0.254, -0.215)]
@@ -225,6 +227,54 @@ def test_a_footprint_robot_turns_on_the_spot_only_with_room_for_its_corners(reac
     windows = 4 if turns else 3
     assert failed and failed[0] * dt == pytest.approx(windows * B.progress_time, abs=dt)
     assert f"for {windows * B.progress_time:.0f} s" in ds[failed[0]].reason
+
+
+@pytest.mark.parametrize("behind, backs", [(None, True), (0.30, False)])
+def test_a_robot_that_can_reverse_first_backs_straight_up_where_the_rear_is_clear(behind, backs):
+    """The Jackal-sized box, able to reverse (robot.min_linear -2 m/s, as the jackal profile), stuck between the posts that leave it no room to turn:
+    at the first stall it backs straight up at backoff_speed for backoff_distance / backoff_speed (the
+    pose never changes here, so the whole distance is clear all along), then replans at the next stall
+    (the turn has no room). Two points 0.30 m behind its centre (0.046 m behind its rear, less than the
+    0.05 m it needs with min_margin) leaves no room: it replans at once, as a robot that cannot reverse."""
+    robot = CFG.robot.model_copy(update={"footprint": JACKAL_BOX, "min_linear": -2.0})
+    cfg = CFG.model_copy(update={"robot": robot})
+    core = BehaviorCore(cfg, replanner=FakePlanner(None))
+    core.set_goal((5.0, 0.0, 0.0), 0.3, "g")
+    posts = np.array([[0.31 * math.cos(math.radians(a)), 0.31 * math.sin(math.radians(a))] for a in (50, 130)])
+    if behind is not None:
+        posts = np.vstack((posts, [[-behind, -0.1], [-behind, 0.1]]))
+    dt = 0.25
+    b = cfg.behavior
+    ds = steps(core, (0.0, 0.0, 0.0), posts, int(4 * b.progress_time / dt) + 4, dt=dt)
+    back = [k for k, d in enumerate(ds) if d.linear < 0.0]
+    prm = [k for k, d in enumerate(ds) if d.module == Module.PRM]
+    assert bool(back) == backs
+    if backs:
+        assert back[0] * dt == pytest.approx(b.progress_time, abs=dt)
+        assert all(ds[k].linear == -b.backoff_speed and ds[k].angular == 0.0 for k in back)
+        assert "recovery: backing up" in ds[back[0]].reason
+        assert len(back) * dt == pytest.approx(b.backoff_distance / b.backoff_speed, abs=dt)
+        assert back == list(range(back[0], back[-1] + 1))
+    assert prm[0] * dt == pytest.approx((2 if backs else 1) * b.progress_time, abs=dt)
+    failed = [k for k, d in enumerate(ds) if d.nav_state == NavState.FAILED]
+    assert failed and ("back off, replan" if backs else "recovery tried: replan") in ds[failed[0]].reason
+
+
+def test_the_rear_check_never_claims_more_room_than_there_is():
+    """backoff_room: a wall behind the Jackal's box at distance ``gap`` from its rear edge gives at most
+    gap - min_margin of room, and no more than 2.5 cm (one rollout pose) less; nothing behind gives the
+    whole distance asked for; a circle backs up by its radius."""
+    from services.behavior.modules.common import backoff_room
+    cfg = load_config(overrides=["robot.profile=jackal"])
+    b, r = cfg.behavior, cfg.robot
+    rear = -min(x for x, _ in r.footprint)
+    for gap in (0.03, 0.1, 0.17, 0.3):
+        room = backoff_room(wall(-rear - gap, -0.5, -rear - gap, 0.5, step=0.01), 1.0, b, r)
+        assert gap - b.min_margin - 0.026 <= room <= gap - b.min_margin + 1e-9, (gap, room)
+    assert backoff_room(np.empty((0, 2)), 0.25, b, r) == 0.25
+    assert backoff_room(np.array([[1.0, 0.0]]), 0.25, b, r) == 0.25
+    room = backoff_room(wall(-ROBOT.radius - 0.2, -0.5, -ROBOT.radius - 0.2, 0.5, step=0.01), 1.0, B, ROBOT)
+    assert 0.2 - B.min_margin - 0.026 <= room <= 0.2 - B.min_margin + 1e-9
 
 
 def test_waiting_does_not_turn_on_the_spot():

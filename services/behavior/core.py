@@ -20,8 +20,8 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, drive_to, escape_turn, finite_points, front_distance, nearest_clearance,
-                             safe_turn, strip_width, warm_up, wrap)
+from .modules.common import (STOP, Command, backoff_room, drive_to, escape_turn, finite_points, front_distance,
+                             nearest_clearance, safe_turn, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -30,7 +30,12 @@ from .modules.selector import (EVENT_FOR_MODULE, Debounce, Observation, Oscillat
                                select)
 from .modules.wm import WaitState
 
-__all__ = ["BehaviorCore", "Decision", "Replanner", "EVENT_FOR_MODULE"]
+__all__ = ["BehaviorCore", "Decision", "Replanner", "EVENT_FOR_MODULE", "RECOVERY_STEPS"]
+
+#: the progress monitor's recovery, one step per stall (issue 11, item 4); a step the robot has no room or
+#: no means for (backing up without ``robot.min_linear < 0``) is skipped at once
+RECOVERY_STEPS = ("back off", "rotate", "replan", "replan or wait")
+BACKOFF_MIN = 0.05     # m of clear room behind below which the robot does not back up (two rear-check poses)
 
 
 @dataclass
@@ -70,6 +75,8 @@ class BehaviorCore(GoalHolder):
                                         self.b.oscillation_factor)
         self.progress = ProgressMonitor(self.b.progress_time, self.b.progress_distance)
         self._recovery = 0                            # recovery steps taken since the last progress
+        self._tried: list[str] = []                   # the steps of this stall that were not skipped
+        self._backoff_until = -math.inf
         self._stalled_since = -math.inf               # stamp of the last progress before this stall
         self._progress_path: PlanTracker | None = None  # the path the progress monitor measures along
         self._rotate_until = -math.inf
@@ -203,9 +210,14 @@ class BehaviorCore(GoalHolder):
         target = self._target(gtm, fstm, cfm)
         clearance = nearest_clearance(pts, self.robot.radius)
         turn = self.robot.max_angular * self.b.recovery_turn_rate
+        if stamp < self._backoff_until and backoff_room(pts, BACKOFF_MIN, self.b, self.robot) < BACKOFF_MIN:
+            self._backoff_until = -math.inf            # something behind now: stop backing up
         if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot) == 0.0:
             self._rotate_until = -math.inf             # a corner would touch a point either way: stop turning
-        if stamp < self._rotate_until:                 # recovery: turn on the spot to look around
+        if stamp < self._backoff_until:                # recovery: back straight up, out of the wedge
+            command = Command(-self._backoff_speed(), 0.0)
+            reason = f"recovery: backing up ({self._backoff_until - stamp:.1f} s left); " + reason
+        elif stamp < self._rotate_until:               # recovery: turn on the spot to look around
             command = Command(0.0, safe_turn(pts, turn, self.b, self.robot))
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
@@ -244,14 +256,16 @@ class BehaviorCore(GoalHolder):
     # --- helpers ---------------------------------------------------------------------------------------
     def _progress(self, stamp: float, left: tuple[float, float], path: PlanTracker, pts: np.ndarray) -> bool:
         """The progress monitor's recovery: each ``progress_time`` without ``progress_distance`` of
-        progress takes the next step (turn on the spot, replan (PRM), wait (WM)); one more fails the goal.
+        progress takes the next step of ``RECOVERY_STEPS`` (back straight up, turn on the spot, replan (PRM),
+        replan or wait (WM)); one more fails the goal, naming the steps taken.
 
         Progress is a gain in either of ``left``: what is left of the global path from the robot's
         projection (plus its offset from it), so a corridor that leads away from the goal first (a maze, a
         loop track) is progress; or the straight line to the goal, so going round obstacles off the path
         (FSTM in a crowd) is too. A new path (a replan, PRM's detour) is measured from where the robot
-        stands on it; the clock runs on. A footprint robot whose corners would touch a point turning either
-        way skips the turn (``safe_turn``) and replans at once."""
+        stands on it; the clock runs on. A robot that cannot reverse (``robot.min_linear`` 0) or has less
+        than ``BACKOFF_MIN`` of room behind skips the back-off; one whose corners would touch a point turning
+        either way skips the turn (``safe_turn``); each goes on to the next step at once."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
@@ -263,20 +277,31 @@ class BehaviorCore(GoalHolder):
         self.progress.restart(stamp, left)
         if self._recovery == 0:
             self._stalled_since = stamp - self.b.progress_time
-        self._recovery += 1
-        steps = ("rotate", "replan", "replan or wait")
-        if self._recovery > len(steps):
-            self.fail(f"no progress toward the goal for {stamp - self._stalled_since:.0f} s "
-                      f"(recovery tried: {', '.join(steps)}); {left[0]:.2f} m left")
-            return False
-        if steps[self._recovery - 1] == "rotate":
-            if self.module == Module.WM:               # WM is waiting for the obstacle to move: it does not turn
+            self._tried = []
+        while True:
+            self._recovery += 1
+            if self._recovery > len(RECOVERY_STEPS):
+                self.fail(f"no progress toward the goal for {stamp - self._stalled_since:.0f} s "
+                          f"(recovery tried: {', '.join(self._tried) or 'none'}); {left[0]:.2f} m left")
                 return False
-            if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot) != 0.0:
+            step = RECOVERY_STEPS[self._recovery - 1]
+            if step in ("back off", "rotate") and self.module == Module.WM:
+                return False                           # WM is waiting for the obstacle to move: it stays put
+            if step == "back off":
+                room = backoff_room(pts, self.b.backoff_distance, self.b, self.robot)
+                if self._backoff_speed() <= 0.0 or room < BACKOFF_MIN:
+                    continue                           # no reverse, or no room behind: the next step now
+                self._backoff_until = stamp + room / self._backoff_speed()
+            elif step == "rotate":
+                if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot) == 0.0:
+                    continue                           # no room to turn: the next step (replan) now
                 self._rotate_until = stamp + self.b.recovery_turn_time
-                return False
-            self._recovery += 1                        # no room to turn: the next step (replan) now
-        return self.module in (Module.GTM, Module.FSTM, Module.CFM, Module.PRM)
+            self._tried.append(step)
+            return step.startswith("replan") and self.module in (Module.GTM, Module.FSTM, Module.CFM, Module.PRM)
+
+    def _backoff_speed(self) -> float:
+        """m/s the recovery backs up at: ``backoff_speed``, no faster than the base allows (0: never)."""
+        return min(self.b.backoff_speed, max(0.0, -self.robot.min_linear))
 
     def _theta_prev(self, pose: tuple[float, float, float]) -> float | None:
         return None if self._theta_prev_map is None else wrap(self._theta_prev_map - pose[2])

@@ -142,12 +142,13 @@ class DWACore(GoalHolder):
         """The sampled (v, w) pairs reachable within ``dt`` of the last command."""
         r = self.robot
         v0, w0 = self.command
-        v_lo = max(r.min_linear, v0 - r.max_linear_accel * dt)
+        v_min = max(r.min_linear, self.p.min_linear)     # what the base allows and what DWA samples
+        v_lo = max(v_min, v0 - r.max_linear_accel * dt)
         v_hi = min(r.max_linear, v0 + r.max_linear_accel * dt)
         w_lo = max(-r.max_angular, w0 - r.max_angular_accel * dt)
         w_hi = min(r.max_angular, w0 + r.max_angular_accel * dt)
         if v_lo > v_hi:          # a command outside the limits (limits changed): come back to them
-            v_lo = v_hi = min(max(v0, r.min_linear), r.max_linear)
+            v_lo = v_hi = min(max(v0, v_min), r.max_linear)
         if w_lo > w_hi:
             w_lo = w_hi = min(max(w0, -r.max_angular), r.max_angular)
         vs = np.unique(np.concatenate((np.linspace(v_lo, v_hi, self.p.linear_samples), [min(max(v0, v_lo), v_hi)])))

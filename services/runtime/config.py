@@ -175,6 +175,8 @@ class BehaviorConfig(_Section):
     oscillation_factor: int = Field(ge=1)
     progress_time: float = Pos
     progress_distance: float = Pos
+    backoff_distance: float = NonNeg
+    backoff_speed: float = Pos
     recovery_turn_time: float = NonNeg
     recovery_turn_rate: float = Field(ge=0, le=1)
 
@@ -210,6 +212,7 @@ class DWAConfig(_Section):
     stuck_time: float = Pos
     register_range: float = Pos
     points_range: float = Pos
+    min_linear: float = Field(le=0, allow_inf_nan=False)
 
 
 class VFFConfig(_Section):

@@ -6,7 +6,8 @@
 robot:
   diameter: 0.5               # m; the paper's Pioneer DX2 is treated as a 0.5 m circle
   max_linear: 0.5             # m/s forward limit (the paper's robot; MRPB's DWA uses 0.55)
-  min_linear: 0.0             # m/s; 0 = the robot never drives backwards on its own
+  min_linear: 0.0             # m/s the base may be commanded backwards (<= 0); 0 = never. Controllers drive
+                              #   forward; behavior backs up only as a recovery (behavior.backoff_*)
   max_angular: 1.5            # rad/s
   max_linear_accel: 1.0       # m/s^2, enforced by motor_bridge
   max_angular_accel: 3.0      # rad/s^2, enforced by motor_bridge
@@ -119,7 +120,13 @@ behavior:
   oscillation_factor: 3       # the debounce is multiplied by this while oscillating
   progress_time: 12.0         # s without progress_distance of progress toward the goal = a stall
   progress_distance: 0.3      # m
-  recovery_turn_time: 3.0     # s of turning on the spot, the first recovery step (about a half turn)
+  backoff_distance: 0.25      # m backed straight up, the first recovery step, where the rear is clear on the
+                              #   local map; only a robot with robot.min_linear < 0 backs up (ours, between
+                              #   Nav2 BackUp's 0.15 m default and its 0.2-0.3 m examples: a Jackal's box
+                              #   wedged beside a pole needs about its corner's overhang, 0.1 m, plus margin)
+  backoff_speed: 0.1          # m/s backing up (ours; no faster than -robot.min_linear): 2.5 s, and 1 cm of
+                              #   travel per 10 Hz cycle of the rear check
+  recovery_turn_time: 3.0     # s of turning on the spot, the next recovery step (about a half turn)
   recovery_turn_rate: 0.7     # fraction of max_angular while turning
 
 dwa:
@@ -143,6 +150,8 @@ dwa:
   stuck_time: 6.0             # s without 0.2 m of progress along the plan before replanning
   register_range: 3.0         # m; local-map points this close are sent to the planner
   points_range: 4.0           # m; local-map points farther than this are ignored by the rollouts
+  min_linear: 0.0             # m/s, the lowest v sampled (as move_base DWA's min_vel_x): forward arcs only,
+                              #   whatever the base allows (robot.min_linear); below 0 lets DWA reverse too
 
 vff:
   # The Virtual Force Field (Borenstein and Koren 1989, the paper's ref. [4]), behavior.controller: vff.

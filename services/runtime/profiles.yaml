@@ -24,12 +24,14 @@ robot_profiles:
 
   # Clearpath Jackal (J100). Outside 508 x 430 mm (Clearpath's spec, as the BARN challenge quotes it);
   # jackal_description: wheel radius 0.098 m, track 0.37559 m; jackal_control control.yaml: 2.0 m/s,
-  # 4.0 rad/s, 20 m/s^2, 25 rad/s^2.
+  # 4.0 rad/s, 20 m/s^2, 25 rad/s^2, and no min_velocity, which diff_drive_controller takes as -max: the
+  # base reverses as fast (behavior only backs up as a recovery, at behavior.backoff_speed).
   jackal:
     robot:
       diameter: 0.666
       footprint: [[0.254, -0.215], [0.254, 0.215], [-0.254, 0.215], [-0.254, -0.215]]
       max_linear: 2.0
+      min_linear: -2.0
       max_angular: 4.0
       max_linear_accel: 20.0
       max_angular_accel: 25.0

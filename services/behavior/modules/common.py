@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navlib.footprint import collision_time, grown
+from navlib.footprint import ROLLOUT_STEP, collision_time, grown
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -185,6 +185,22 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
         if collision_time(poly, points, 0.0, cand, cfg.turn_check, 1) is None:
             return cand
     return 0.0
+
+
+BACKOFF_CHECK_SPEED = 0.5     # m/s of the rear rollout: poses every 2.5 cm (ROLLOUT_STEP at this speed)
+
+
+def backoff_room(points: np.ndarray, distance: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
+    """How far (m, up to ``distance``) the footprint, grown by ``min_margin``, can back straight up before
+    it would touch a point (the local map's, base frame): the last clear pose of a rollout every 2.5 cm,
+    so never more than is clear. A circle backs up as its 16-gon."""
+    if distance <= 0.0:
+        return 0.0
+    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
+    t_c = collision_time(poly, points, -BACKOFF_CHECK_SPEED, 0.0, distance / BACKOFF_CHECK_SPEED, 1)
+    if t_c is None:
+        return distance
+    return max(0.0, (t_c - ROLLOUT_STEP) * BACKOFF_CHECK_SPEED)
 
 
 def room_to_turn(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -> bool:
