@@ -608,14 +608,61 @@ def test_blocked_at_the_side_the_core_turns_away_instead_of_standing_still():
     jamb = np.array([[0.06, 0.24], [0.0, 0.25], [-0.1, 0.25], [-0.2, 0.25]])
     d = steps(core, pose, jamb, 3)[-1]
     assert d.linear == 0.0 and d.angular < 0.0 and "blocked at the side" in d.reason
-    # A polygon does not escape so, though a turn would free its strip: turning away and arcing back
-    # swings its corner into the point.
-    from services.behavior.modules.common import escape_turn, front_distance, strip_width
+    # A polygon does not escape so, though a turn would free its strip: stopped at stop_distance it has a
+    # point at its front edge, and turning away advances that half of the edge into it.
+    from services.behavior.modules.common import escape_turn, front_distance, safe_turn, strip_width
     jackal = load_config(overrides=["robot.profile=jackal"])
-    side = np.array([[0.2, 0.21], [0.1, 0.22], [0.0, 0.22]])
-    assert front_distance(side, strip_width(jackal.behavior, jackal.robot), jackal.robot.radius, 3.0) \
+    edge = np.array([[0.27, 0.12]])
+    assert front_distance(edge, strip_width(jackal.behavior, jackal.robot), jackal.robot.radius, 3.0) \
         <= jackal.behavior.stop_distance
-    assert escape_turn(side, (1.0, 0.0), jackal.behavior, jackal.robot) is not None
+    turn = escape_turn(edge, (1.0, 0.0), jackal.behavior, jackal.robot)
+    assert turn is not None and turn < 0.0
+    assert safe_turn(edge, -1.0, jackal.behavior, jackal.robot) == 1.0      # right is blocked, left is not
     box = BehaviorCore(jackal)
     box.set_goal((5.0, 0.0, 0.0), 0.3, "g")
-    assert all("blocked at the side" not in d.reason for d in steps(box, pose, side, 3))
+    assert all("blocked at the side" not in d.reason for d in steps(box, pose, edge, 3))
+
+
+@pytest.mark.parametrize("pole, target, slowed", [((0.6, 0.30), (1.0, 0.5), True), ((0.6, 0.30), (1.0, -0.5), False),
+                                                  ((0.6, -0.30), (1.0, -0.5), True), ((0.6, 0.30), (1.0, 0.0), False)])
+def test_a_box_slows_for_a_pole_its_corner_would_swing_into_on_the_arc(pole, target, slowed):
+    """A pole 0.6 m ahead and 0.30 m to the side is outside the Jackal's 0.43 m strip, so the straight front
+    distance is clear; turning toward that side, the arc swings the box's front corner into it: v falls
+    (to the arc's free length), w stays the heading law's. Turning away, or straight on, changes nothing;
+    nor does it for the 0.5 m circle (its strip is what it sweeps)."""
+    from services.behavior.modules.common import drive_to, front_distance, steer, strip_width
+    jackal = load_config(overrides=["robot.profile=jackal"])
+    b, r = jackal.behavior, jackal.robot
+    pts = np.array([pole])
+    front = front_distance(pts, strip_width(b, r), r.radius, 3.0)
+    assert front == 3.0
+    law, arc = drive_to(target, front, 1.0, b, r), steer(target, front, 1.0, pts, b, r)
+    assert arc.angular == law.angular
+    assert (arc.linear < 0.5 * law.linear) if slowed else (arc == law)
+    circle = CFG.robot
+    assert steer(target, front, 1.0, pts, B, circle) == drive_to(target, front, 1.0, B, circle)
+
+
+def test_the_arc_a_box_is_given_leaves_it_room_to_brake():
+    """Random poles and targets: whenever steer lets the Jackal's box move on an arc, its footprint grown by
+    min_margin stays clear along that arc for the reaction and braking distance beyond stop_distance (what
+    the law keeps on the straight line)."""
+    from services.behavior.modules.common import arc_front, front_distance, steer, strip_width
+    jackal = load_config(overrides=["robot.profile=jackal"])
+    b, r = jackal.behavior, jackal.robot
+    rng = np.random.default_rng(7)
+    moved = 0
+    for _ in range(300):
+        pts = rng.uniform([-1.0, -1.5], [2.5, 1.5], size=(rng.integers(1, 12), 2))
+        pts = pts[np.hypot(pts[:, 0], pts[:, 1]) > r.radius + b.min_margin + 0.01]
+        if len(pts) == 0:
+            continue
+        target = (1.0, float(rng.uniform(-1.0, 1.0)))
+        front = front_distance(pts, strip_width(b, r), r.radius, 3.0)
+        c = steer(target, front, 10.0, pts, b, r)
+        if c.linear <= 0.0 or c.angular == 0.0:
+            continue
+        moved += 1
+        need = b.stop_distance + c.linear * b.reaction_time + c.linear ** 2 / (2.0 * r.max_linear_accel)
+        assert arc_front(pts, c.linear, c.angular, need, b, r) >= need - 1e-9, (pts, target, c)
+    assert moved > 50

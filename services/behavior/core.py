@@ -20,8 +20,8 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, backoff_room, drive_to, escape_turn, finite_points, front_distance,
-                             nearest_clearance, safe_turn, strip_width, warm_up, wrap)
+from .modules.common import (STOP, Command, backoff_room, escape_turn, finite_points, front_distance,
+                             nearest_clearance, safe_turn, steer, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -221,20 +221,22 @@ class BehaviorCore(GoalHolder):
             command = Command(0.0, safe_turn(pts, turn, self.b, self.robot))
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
-            command = STOP if target is None else drive_to(target, front, clearance, self.b, self.robot)
-            # Circles only: a box that turns away and then arcs back toward its target swings a corner
-            # into what it escaped (BARN test world 270), which the straight strip does not see.
+            command = STOP if target is None else steer(target, front, clearance, pts, self.b, self.robot)
+            # Circles only: a box's front distance is at stop_distance when a point is at its front edge,
+            # and turning away from it advances that half of the edge into it (safe_turn refuses the turn).
+            # Before the arc check (steer), a box that did turn away arced back and swung a corner into
+            # what it escaped (BARN test world 270).
             if target is not None and command.linear == 0.0 and front <= self.b.stop_distance and \
                     self.module != Module.WM and not self.robot.footprint:
                 turn = escape_turn(pts, target, self.b, self.robot)
                 if turn is not None:                   # a point at the side blocks the way ahead: the law
                     # steers to the freeing heading (v stays 0 at this front distance)
-                    command = drive_to((math.cos(turn), math.sin(turn)), front, clearance, self.b, self.robot)
+                    command = steer((math.cos(turn), math.sin(turn)), front, clearance, pts, self.b, self.robot)
                     reason = f"blocked at the side: turning {math.degrees(turn):+.0f} deg to clear it; " + reason
             if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
                 w = safe_turn(pts, command.angular, self.b, self.robot)
                 if w == 0.0:
-                    command = drive_to(target, front, clearance, self.b, self.robot, in_place=False)
+                    command = steer(target, front, clearance, pts, self.b, self.robot, in_place=False)
                     if command.linear <= 0.0:          # the target is behind: an arc would be a turn too
                         command = STOP
                     reason = ("no room to turn on the spot: " + ("turning on an arc; " if command.linear > 0.0

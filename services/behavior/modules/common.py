@@ -118,6 +118,49 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
     return Command(max(robot.min_linear, min(robot.max_linear, v)), w)
 
 
+ARC_ITERATIONS = 4      # re-checks of the arc as v falls and it tightens (ours: it settles within 2-3)
+
+
+def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float, cfg: BehaviorConfig,
+              robot: RobotConfig) -> float:
+    """How far (m, up to ``horizon``) the footprint polygon grown by ``min_margin`` drives along the arc
+    of (linear > 0, angular) before it would touch a point: the last clear pose of the shared rollout
+    (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear. A box's
+    corners swing outside the straight strip on an arc: this is what they sweep."""
+    reach = horizon + robot.radius + cfg.min_margin
+    near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
+    if len(near) == 0:
+        return horizon
+    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
+    t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
+    return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
+
+
+def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: float, points: np.ndarray,
+          cfg: BehaviorConfig, robot: RobotConfig, in_place: bool = True) -> Command:
+    """:func:`drive_to` with a footprint polygon's front distance taken along the arc it will drive where
+    that is shorter than the straight strip's (ours: issue 11, items 3 and 5): v falls with the arc's free
+    length, and since w stays the heading law's the arc tightens, so it is checked again (up to
+    ``ARC_ITERATIONS`` times; unsettled, the robot stands and only turns, or stops if it may not turn on the
+    spot). A circle sweeps its strip on any arc as on the straight line, near enough: the straight front
+    distance is kept (and so every circle run of the suites). ``points``: finite N x 2, base frame."""
+    command = drive_to(target, front, clearance, cfg, robot, in_place)
+    if not robot.footprint:
+        return command
+    used = front
+    for _ in range(ARC_ITERATIONS):
+        if command.linear <= 0.0 or command.angular == 0.0:
+            return command
+        arc = arc_front(points, command.linear, command.angular, min(used, cfg.slow_distance), cfg, robot)
+        if arc >= min(used, cfg.slow_distance) - EPS:
+            return command
+        used = arc
+        command = drive_to(target, used, clearance, cfg, robot, in_place)
+    if command.linear <= 0.0 or command.angular == 0.0:
+        return command
+    return Command(0.0, command.angular) if in_place else STOP
+
+
 ESCAPE_STEP = math.radians(5.0)      # the escape turn's search step (ours)
 
 
