@@ -623,24 +623,52 @@ def test_blocked_at_the_side_the_core_turns_away_instead_of_standing_still():
     assert all("blocked at the side" not in d.reason for d in steps(box, pose, edge, 3))
 
 
-@pytest.mark.parametrize("pole, target, slowed", [((0.6, 0.30), (1.0, 0.5), True), ((0.6, 0.30), (1.0, -0.5), False),
-                                                  ((0.6, -0.30), (1.0, -0.5), True), ((0.6, 0.30), (1.0, 0.0), False)])
-def test_a_box_slows_for_a_pole_its_corner_would_swing_into_on_the_arc(pole, target, slowed):
-    """A pole 0.6 m ahead and 0.30 m to the side is outside the Jackal's 0.43 m strip, so the straight front
-    distance is clear; turning toward that side, the arc swings the box's front corner into it: v falls
-    (to the arc's free length), w stays the heading law's. Turning away, or straight on, changes nothing;
-    nor does it for the 0.5 m circle (its strip is what it sweeps)."""
-    from services.behavior.modules.common import drive_to, front_distance, steer, strip_width
+@pytest.mark.parametrize("pole, target, changed", [((0.6, 0.30), (1.0, 0.5), True), ((0.6, 0.30), (1.0, -0.5), False),
+                                                   ((0.6, -0.30), (1.0, -0.5), True), ((0.6, 0.30), (1.0, 0.0), False),
+                                                   ((0.5, 0.225), (1.0, 0.5), True)])
+def test_a_box_turns_less_or_slows_for_a_pole_its_corner_would_swing_into(pole, target, changed):
+    """A pole ahead and to the side is outside the Jackal's 0.43 m strip, so the straight front distance is
+    clear; turning toward that side, the arc swings the box's front corner into it: the robot turns less
+    (half the law's w clears the pole 0.6 m ahead, 0.30 m aside), or, where no lesser turn clears it
+    either (0.5 m ahead, 0.225 m aside: within the footprint grown by min_margin, so straight on meets it
+    too), keeps w and slows to the arc's free length. Turning away, or straight on, changes
+    nothing; nor does it for the 0.5 m circle (its strip is what it sweeps)."""
+    from services.behavior.modules.common import arc_front, drive_to, front_distance, steer, strip_width
     jackal = load_config(overrides=["robot.profile=jackal"])
     b, r = jackal.behavior, jackal.robot
     pts = np.array([pole])
     front = front_distance(pts, strip_width(b, r), r.radius, 3.0)
     assert front == 3.0
     law, arc = drive_to(target, front, 1.0, b, r), steer(target, front, 1.0, pts, b, r)
-    assert arc.angular == law.angular
-    assert (arc.linear < 0.5 * law.linear) if slowed else (arc == law)
+    if not changed:
+        assert arc == law
+    elif pole[0] > 0.5:
+        assert arc.linear == law.linear and arc.angular == pytest.approx(0.5 * law.angular)
+        assert arc_front(pts, law.linear, law.angular, b.slow_distance, b, r) < b.slow_distance
+    else:
+        assert arc.angular == law.angular and 0.0 <= arc.linear < 0.5 * law.linear
     circle = CFG.robot
     assert steer(target, front, 1.0, pts, B, circle) == drive_to(target, front, 1.0, B, circle)
+
+
+def test_a_box_beside_a_wall_drives_on_before_it_turns_away_from_it():
+    """BARN train world 73's stop: the Jackal's box 2.5 cm from a wall at its right, its target 36 deg to
+    the left. Turning left on the spot or on the law's arc swings its rear right corner into the wall; it
+    drives straight on (w 0) at the law's v instead of standing."""
+    from services.behavior.modules.common import (arc_front, drive_to, front_distance, nearest_clearance, safe_turn,
+                                                  steer, strip_width)
+    jackal = load_config(overrides=["robot.profile=jackal"])
+    b, r = jackal.behavior, jackal.robot
+    pts = wall(-1.0, -0.26, 1.5, -0.26)
+    target = (0.48, 0.35)
+    front = front_distance(pts, strip_width(b, r), r.radius, 3.0)
+    clearance = nearest_clearance(pts, r.radius)
+    law = drive_to(target, front, clearance, b, r)
+    assert law.linear > 0.0 and law.angular > 0.0
+    assert safe_turn(pts, law.angular, b, r) != law.angular
+    assert arc_front(pts, law.linear, law.angular, b.slow_distance, b, r) < 0.1
+    c = steer(target, front, clearance, pts, b, r)
+    assert c.linear == law.linear and 0.0 <= c.angular < law.angular
 
 
 def test_the_arc_a_box_is_given_leaves_it_room_to_brake():

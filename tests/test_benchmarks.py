@@ -12,7 +12,7 @@ from zenav.testing import SHARED_DATA
 from zenav import benchmarks as bm
 from zenav.bench import aggregate, parse_worlds, summary_markdown, SuiteOptions
 from navlib.mapio import load_map_yaml
-from zenav.metrics import corridor_offsets, mean_abs_accel, run_metrics, unsafe_fraction
+from zenav.metrics import NARROWED, corridor_offsets, mean_abs_accel, narrowed_offsets, run_metrics, unsafe_fraction
 from navlib.scenario import Scenario, load
 
 DATA = SHARED_DATA
@@ -151,6 +151,25 @@ def test_safety_and_smoothness_metrics():
     assert unsafe_fraction(t, clearance, 0.1) == pytest.approx(0.5)
     v = np.minimum(t * 0.5, 0.25)                    # accelerates at 0.5 m/s^2 to 0.25 m/s, then steady
     assert mean_abs_accel(t, v) == pytest.approx(0.25 / 1.0)
+
+
+@pytest.mark.parametrize("y, narrowed", [(1.3, 0.0), (1.0, 0.3), (1.5, 0.2)])
+def test_the_narrowed_offset_is_from_the_middle_of_what_the_furniture_leaves(y, narrowed):
+    """A 2 m corridor whose lower 0.6 m a desk takes from x = 4 to 6 m: the middle of the 1.4 m left is
+    y = 1.3. A robot driving along y the whole way is measured from it only beside the desk (the cylinder
+    taking 0.04 m, less than NARROWED, is no narrowing), while the corridor offset counts it from y = 1."""
+    s = Scenario.model_validate({
+        "name": "desk", "world": {"bounds": [0, 0, 10, 2], "boxes": [{"at": [5.0, 0.3], "size": [2.0, 0.6]}],
+                                  "cylinders": [{"at": [8.0, 2.16], "radius": 0.2}]},
+        "robot": {"start": [0.5, y, 0.0]}, "goal": {"pose": [9.5, y, 0.0]},
+        "corridors": [{"from": [1, 1], "to": [9, 1], "width": 2.0}]})
+    assert 0.04 < NARROWED
+    xs = np.arange(1.0, 9.0, 0.01)
+    xy = np.column_stack((xs, np.full_like(xs, y)))
+    off = narrowed_offsets(xy, s)
+    assert len(off) == pytest.approx(200, abs=2)             # the 2 m beside the desk, every 1 cm
+    assert np.allclose(off, narrowed, atol=1e-9)
+    assert np.allclose(corridor_offsets(xy, s), abs(y - 1.0))
 
 
 def test_corridor_offset_and_barn_scores_from_a_run():

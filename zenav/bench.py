@@ -365,7 +365,8 @@ def aggregate(rows: list[RunMetrics]) -> dict:
         "time": _mean(r.time for r in ok), "path_length": _mean(r.path_length for r in ok),
         "min_clearance": min(clear) if clear else math.nan,
         "unsafe": _mean(r.unsafe_fraction for r in ok), "accel": _mean(r.mean_abs_accel for r in ok),
-        "offset": _mean(r.corridor_offset_mean for r in ok), "switches": _mean(r.behavior_switches for r in ok),
+        "offset": _mean(r.corridor_offset_mean for r in ok),
+        "narrowed": _mean(r.narrowed_offset_mean for r in ok), "switches": _mean(r.behavior_switches for r in ok),
         "score_k2": _mean(r.barn_score_k2 for r in rows), "score_k4": _mean(r.barn_score_k4 for r in rows),
         "speedup": sim / wall if wall > 0 else math.nan,
         "mrpb_safety": _mean(r.mrpb_safety for r in ok), "mrpb_time": _mean(r.mrpb_motion_efficiency for r in ok),
@@ -374,7 +375,7 @@ def aggregate(rows: list[RunMetrics]) -> dict:
 
 
 HEAD = ("| controller | runs | success | collision | timeout | time [s] | path [m] | min clear [m] | "
-        "< safety [% time] | mean abs dv/dt [m/s^2] | centre offset [m] | switches | BARN k=2 | BARN k=4 | "
+        "< safety [% time] | mean abs dv/dt [m/s^2] | centre offset [m] | narrowed offset [m] | switches | BARN k=2 | BARN k=4 | "
         "sim/wall |")
 SEP = "|" + "---|" * (HEAD.count("|") - 1)
 
@@ -383,7 +384,7 @@ def _table_row(label: str, a: dict) -> str:
     return (f"| {label} | {a['runs']} | {_fmt(a['success'], pct=True)} | {_fmt(a['collision'], pct=True)} | "
             f"{_fmt(a['timeout'], pct=True)} | {_fmt(a['time'], 1)} | {_fmt(a['path_length'], 1)} | "
             f"{_fmt(a['min_clearance'], 3)} | {_fmt(a['unsafe'], pct=True)} | {_fmt(a['accel'], 3)} | "
-            f"{_fmt(a['offset'], 3)} | {_fmt(a['switches'], 1)} | {_fmt(a['score_k2'], 3)} | "
+            f"{_fmt(a['offset'], 3)} | {_fmt(a['narrowed'], 3)} | {_fmt(a['switches'], 1)} | {_fmt(a['score_k2'], 3)} | "
             f"{_fmt(a['score_k4'], 3)} | {_fmt(a['speedup'], 1)}x |")
 
 

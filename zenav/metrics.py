@@ -13,6 +13,11 @@ clearance is the distance from the robot's edge to the nearest static or moving 
 - ``corridor_offset_mean`` / ``_max``: distance of the robot's centre from the centre line of the
   scenario's ``corridors`` while it is inside one (NaN when the scenario marks none or the robot never
   entered one);
+- ``narrowed_offset_mean``: where something narrows a corridor (its free width across the corridor,
+  measured through the robot's centre against the scenario's static obstacles, is ``NARROWED`` or more
+  below the corridor's width), the mean distance of the robot's centre from the middle of that free
+  width: the issue's "centre offset in the narrowed stretch" (7a's cabinet, dustbin, desk and chair),
+  where ``corridor_offset_mean`` counts a robot that keeps to the middle of what is left as off centre;
 - ``behavior_switches`` (changes of the active module);
 - ``barn_score_k2`` / ``barn_score_k4`` when a T_opt is given (BARN worlds): success * T_opt /
   clip(T, k T_opt, 8 T_opt).
@@ -78,6 +83,7 @@ class RunMetrics:
     pose_source: str = ""                  # localizer | truth | ...
     loc_error_median: float = math.nan     # m, the localizer's pose against the truth (with --pose localizer)
     loc_error_p99: float = math.nan        # m
+    narrowed_offset_mean: float = math.nan   # m, from the middle of the free width where a corridor narrows
 
     def row(self) -> dict:
         return asdict(self)
@@ -152,6 +158,38 @@ def corridor_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
     return np.concatenate(out) if out else np.empty(0)
 
 
+NARROWED = 0.05    # m of the corridor's width an obstacle must take before a stretch counts as narrowed
+
+
+def narrowed_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """For each position inside a corridor where the free width across it (two rays through the position,
+    square to the corridor, against the static boxes, walls, polygons and cylinders) is at least
+    ``NARROWED`` below the corridor's width: its distance from the middle of that free width."""
+    from navlib.raycast import box_edges, raycast
+    segments = [box_edges(scenario.boxes())]
+    segments += [np.column_stack((p, np.roll(p, -1, axis=0))) for p in scenario.polygons()]
+    segments = np.vstack(segments) if segments else np.empty((0, 4))
+    circles = scenario.circles()
+    out = []
+    for c in scenario.corridors:
+        a, b = np.asarray(c.start, float), np.asarray(c.end, float)
+        ab = b - a
+        length = float(np.hypot(*ab))
+        if length <= 0:
+            continue
+        u = ab / length
+        rel = xy - a
+        along = rel @ u
+        across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+        heading = math.atan2(u[1], u[0])
+        for x, y in xy[(along >= 0) & (along <= length) & (across <= c.width / 2)]:
+            left, right = raycast((x, y, heading), np.array([math.pi / 2, -math.pi / 2]), segments, circles,
+                                  2.0 * c.width)
+            if math.isfinite(left) and math.isfinite(right) and left + right <= c.width - NARROWED:
+                out.append(abs(left - right) / 2.0)
+    return np.asarray(out, dtype=np.float64)
+
+
 def run_metrics(result, scenario: Scenario, *, controller: str = "kang2008", t_opt: float | None = None,
                 safety_distance: float = SAFETY_DISTANCE, robot_radius: float = 0.25,
                 mrpb_safety_distance: float = MRPB_SAFETY_DISTANCE) -> RunMetrics:
@@ -182,6 +220,9 @@ def run_metrics(result, scenario: Scenario, *, controller: str = "kang2008", t_o
         speedup=float(result.time / result.wall_time) if result.wall_time > 0 else 0.0,
         mrpb_safety=m_safety, mrpb_motion_efficiency=float(result.time) if len(traj) else math.nan,
         mrpb_velocity_smoothness=m_smooth)
+    if len(traj) and scenario.corridors:
+        narrowed = narrowed_offsets(xy, scenario)
+        m.narrowed_offset_mean = float(narrowed.mean()) if len(narrowed) else math.nan
     m.pose_source = getattr(result, "pose_source", "")
     loc = getattr(result, "localization", None) or {}
     m.loc_error_median, m.loc_error_p99 = loc.get("median", math.nan), loc.get("p99", math.nan)

@@ -119,6 +119,7 @@ def drive_to(target: tuple[float, float] | np.ndarray, front: float, clearance: 
 
 
 ARC_ITERATIONS = 4      # re-checks of the arc as v falls and it tightens (ours: it settles within 2-3)
+ARC_TURNS = (1.0, 0.5, 0.25, 0.0)   # fractions of the law's w tried, widest turn first (ours)
 
 
 def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float, cfg: BehaviorConfig,
@@ -138,26 +139,34 @@ def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float,
 
 def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: float, points: np.ndarray,
           cfg: BehaviorConfig, robot: RobotConfig, in_place: bool = True) -> Command:
-    """:func:`drive_to` with a footprint polygon's front distance taken along the arc it will drive where
-    that is shorter than the straight strip's (ours: issue 11, items 3 and 5): v falls with the arc's free
-    length, and since w stays the heading law's the arc tightens, so it is checked again (up to
-    ``ARC_ITERATIONS`` times; unsettled, the robot stands and only turns, or stops if it may not turn on the
-    spot). A circle sweeps its strip on any arc as on the straight line, near enough: the straight front
-    distance is kept (and so every circle run of the suites). ``points``: finite N x 2, base frame."""
+    """:func:`drive_to` for a footprint polygon, whose corners swing outside the straight strip on an arc
+    (ours: issue 11, items 3 and 5). The law's arc is rolled out up to ``min(front, slow_distance)``;
+    if a corner would touch a point on it, the robot turns less (``ARC_TURNS`` of w, the widest clear
+    one: a box beside a wall drives on until its rear corner has room to swing); if every such arc is
+    blocked, v comes from the longest one's free length, checked again as the arc tightens (up to
+    ``ARC_ITERATIONS`` times; unsettled, the robot only turns, through ``safe_turn``, or stops if it may
+    not turn on the spot). A circle sweeps on an arc what its strip covers, near enough: it keeps
+    :func:`drive_to` (and every circle run of the suites). ``points``: finite N x 2, base frame."""
     command = drive_to(target, front, clearance, cfg, robot, in_place)
-    if not robot.footprint:
+    if not robot.footprint or command.linear <= 0.0 or command.angular == 0.0:
         return command
-    used = front
+    horizon = min(front, cfg.slow_distance)
+    longest, w = -1.0, command.angular
+    for fraction in ARC_TURNS:
+        arc = arc_front(points, command.linear, command.angular * fraction, horizon, cfg, robot)
+        if arc >= horizon - EPS:
+            return Command(command.linear, command.angular * fraction)
+        if arc > longest + EPS:
+            longest, w = arc, command.angular * fraction
+    used = longest
     for _ in range(ARC_ITERATIONS):
-        if command.linear <= 0.0 or command.angular == 0.0:
-            return command
-        arc = arc_front(points, command.linear, command.angular, min(used, cfg.slow_distance), cfg, robot)
-        if arc >= min(used, cfg.slow_distance) - EPS:
-            return command
+        v = drive_to(target, used, clearance, cfg, robot, in_place).linear
+        if v <= 0.0:
+            break
+        arc = arc_front(points, v, w, used, cfg, robot)
+        if arc >= used - EPS:
+            return Command(v, w)
         used = arc
-        command = drive_to(target, used, clearance, cfg, robot, in_place)
-    if command.linear <= 0.0 or command.angular == 0.0:
-        return command
     return Command(0.0, command.angular) if in_place else STOP
 
 
