@@ -138,23 +138,30 @@ def mrpb_velocity_smoothness(t: np.ndarray, v: np.ndarray) -> float:
     return float(np.mean(np.abs(np.diff(v))[keep] / dt[keep]))
 
 
+def _in_corridor(xy: np.ndarray, corridor) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(which positions are inside the corridor, their distance from its centre line, its unit direction):
+    inside when the projection falls on the segment and within half the width of it. None for a corridor
+    of no length."""
+    a, b = np.asarray(corridor.start, float), np.asarray(corridor.end, float)
+    ab = b - a
+    length = float(np.hypot(*ab))
+    if length <= 0:
+        return None
+    u = ab / length
+    rel = xy - a
+    along = rel @ u
+    across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+    return (along >= 0) & (along <= length) & (across <= corridor.width / 2), across, u
+
+
 def corridor_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Distance of each position inside one of the scenario's corridors from that corridor's centre line
-    (positions in no corridor are left out). A position is inside when its projection falls on the
-    segment and it is within half the width of it."""
+    (positions in no corridor are left out)."""
     out = []
     for c in scenario.corridors:
-        a, b = np.asarray(c.start, float), np.asarray(c.end, float)
-        ab = b - a
-        length = float(np.hypot(*ab))
-        if length <= 0:
-            continue
-        u = ab / length
-        rel = xy - a
-        along = rel @ u
-        across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
-        inside = (along >= 0) & (along <= length) & (across <= c.width / 2)
-        out.append(across[inside])
+        inside = _in_corridor(xy, c)
+        if inside is not None:
+            out.append(inside[1][inside[0]])
     return np.concatenate(out) if out else np.empty(0)
 
 
@@ -172,17 +179,11 @@ def narrowed_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
     circles = scenario.circles()
     out = []
     for c in scenario.corridors:
-        a, b = np.asarray(c.start, float), np.asarray(c.end, float)
-        ab = b - a
-        length = float(np.hypot(*ab))
-        if length <= 0:
+        inside = _in_corridor(xy, c)
+        if inside is None:
             continue
-        u = ab / length
-        rel = xy - a
-        along = rel @ u
-        across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
-        heading = math.atan2(u[1], u[0])
-        for x, y in xy[(along >= 0) & (along <= length) & (across <= c.width / 2)]:
+        heading = math.atan2(inside[2][1], inside[2][0])
+        for x, y in xy[inside[0]]:
             left, right = raycast((x, y, heading), np.array([math.pi / 2, -math.pi / 2]), segments, circles,
                                   2.0 * c.width)
             if math.isfinite(left) and math.isfinite(right) and left + right <= c.width - NARROWED:
