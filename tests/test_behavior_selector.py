@@ -277,6 +277,21 @@ def test_the_rear_check_never_claims_more_room_than_there_is():
     assert 0.2 - B.min_margin - 0.026 <= room <= 0.2 - B.min_margin + 1e-9
 
 
+def test_waiting_neither_backs_up_nor_waits_longer_for_a_robot_that_could():
+    """In WM (a dead end, no detour) the recovery's physical steps are skipped: a robot that could reverse
+    never does, and its goal fails at the same stall as one that cannot, the fourth (the back-off step
+    costs a waiting robot no stall)."""
+    def failed_at(min_linear):
+        cfg = CFG.model_copy(update={"robot": ROBOT.model_copy(update={"min_linear": min_linear})})
+        core = BehaviorCore(cfg, replanner=FakePlanner(None))
+        core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+        ds = steps(core, (2.0, 1.0, math.pi / 2), dead_end(), int(6 * B.progress_time / 0.5), dt=0.5)
+        assert all(d.linear >= 0.0 for d in ds) and any(d.module == Module.WM for d in ds)
+        return next(k for k, d in enumerate(ds) if d.nav_state == NavState.FAILED)
+    assert failed_at(-0.5) == failed_at(0.0)
+    assert failed_at(0.0) * 0.5 == pytest.approx(4 * B.progress_time, abs=0.5)
+
+
 def test_waiting_does_not_turn_on_the_spot():
     core = BehaviorCore(CFG, replanner=FakePlanner(None))
     core.set_goal((2.0, 5.0, 0.0), 0.3, "g")

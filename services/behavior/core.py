@@ -287,14 +287,14 @@ class BehaviorCore(GoalHolder):
                           f"(recovery tried: {', '.join(self._tried) or 'none'}); {left[0]:.2f} m left")
                 return False
             step = RECOVERY_STEPS[self._recovery - 1]
-            if step in ("back off", "rotate") and self.module == Module.WM:
-                return False                           # WM is waiting for the obstacle to move: it stays put
             if step == "back off":
                 room = backoff_room(pts, self.b.backoff_distance, self.b, self.robot)
-                if self._backoff_speed() <= 0.0 or room < BACKOFF_MIN:
-                    continue                           # no reverse, or no room behind: the next step now
+                if self.module == Module.WM or self._backoff_speed() <= 0.0 or room < BACKOFF_MIN:
+                    continue                           # waiting, no reverse, or no room behind: the next step now
                 self._backoff_until = stamp + room / self._backoff_speed()
             elif step == "rotate":
+                if self.module == Module.WM:           # WM is waiting for the obstacle to move: it does not turn
+                    return False
                 if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot) == 0.0:
                     continue                           # no room to turn: the next step (replan) now
                 self._rotate_until = stamp + self.b.recovery_turn_time
