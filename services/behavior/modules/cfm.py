@@ -42,6 +42,26 @@ class CfmResult:
 
 def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
                       cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0) -> CfmResult | None:
+    """PROTOTYPE: the passage at the robot and at cfm_lookahead ahead."""
+    here = _passage(points, forward, cfg, robot, release)
+    f = np.asarray(forward, dtype=np.float64)
+    n = float(math.hypot(f[0], f[1]))
+    if n < 1e-9:
+        return here
+    q = cfg.cfm_lookahead * f / n
+    ahead = _passage(points - q, forward, cfg, robot, release)
+    if ahead is None:
+        return here
+    ahead = CfmResult(left=ahead.left + q, right=ahead.right + q, centre=ahead.centre + q,
+                      target=ahead.centre + q, width=ahead.width)
+    if here is None:
+        return ahead
+    return CfmResult(left=here.left, right=here.right, centre=here.centre,
+                     target=(here.target + ahead.target) / 2.0, width=min(here.width, ahead.width))
+
+
+def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
+             cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0) -> CfmResult | None:
     """The CFM target, or None when the robot is not in a narrow passage. ``forward`` is the direction
     of travel (FSTM's subgoal), which orients the passage. ``release`` (m) widens the threshold while CFM
     is already active (``cfm_release``), so a robot that drifts toward the centre of the passage does not
