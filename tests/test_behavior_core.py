@@ -208,6 +208,28 @@ def test_cfm_targets_the_corridor_centre():
     assert res.width == pytest.approx(0.7, abs=0.01)
 
 
+def desk_in_corridor(x0, x1):
+    """A 1.6 m corridor (walls at y = +-0.8) whose lower 0.6 m a desk fills from x0 to x1: 1.0 m left, its
+    middle at y = 0.3."""
+    desk = np.vstack([wall(x0, y, x1, y) for y in np.arange(-0.8, -0.19, CELL)] + [wall(x0, -0.8, x0, -0.2)])
+    return np.vstack((wall(-3.0, 0.8, 4.0, 0.8), wall(-3.0, -0.8, 4.0, -0.8), desk))
+
+
+def test_cfm_reads_the_passage_cfm_lookahead_ahead_and_is_centred_when_it_enters():
+    """The desk begins 0.6 m ahead: at the robot the corridor is wide (no CFM, as the paper's), but at the
+    station 0.5 m ahead (cfm_lookahead) the desk is beside it, so CFM engages and its target is the middle
+    of what the desk leaves, y = 0.3. Looking 0.3 m ahead sees only the desk's front: no CFM yet.
+    Beside the desk's end, the station ahead is past it: the robot's own P_c keeps it centred to the end."""
+    ahead = contour_following(desk_in_corridor(0.6, 1.5), (1.0, 0.0), B, ROBOT)
+    assert ahead is not None
+    assert ahead.target[1] == pytest.approx(0.3, abs=CELL) and ahead.target[0] == pytest.approx(B.cfm_lookahead, abs=0.1)
+    assert contour_following(desk_in_corridor(0.6, 1.5), (1.0, 0.0), B.model_copy(update={"cfm_lookahead": 0.3}),
+                             ROBOT) is None
+    leaving = contour_following(desk_in_corridor(-1.0, 0.2), (1.0, 0.0), B, ROBOT)
+    assert leaving is not None and leaving.target[1] == pytest.approx(0.3, abs=CELL)
+    assert contour_following(desk_in_corridor(-3.0, -0.5), (1.0, 0.0), B, ROBOT) is None   # behind: wide
+
+
 def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():
     assert contour_following(wall(-2.0, 0.4, 3.0, 0.4), (1.0, 0.0), B, ROBOT) is None
     hall = np.vstack((wall(-2.0, 0.4, 3.0, 0.4), wall(-2.0, -1.2, 3.0, -1.2)))

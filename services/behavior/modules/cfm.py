@@ -6,7 +6,8 @@ the closest lateral point on each side, P_i (left) and P_j (right), and, if they
 than ``cfm_passage`` (a narrow passage, not one wall of a hall) yet far enough apart for the robot to
 pass, traces P_c, their midpoint: the target is P_c moved ``cfm_lookahead`` along the passage (the
 direction perpendicular to P_i - P_j, on the side of travel), so the robot steers onto the centre line
-instead of turning toward a point beside it.
+instead of turning toward a point beside it. Ours also reads the passage ``cfm_lookahead`` ahead, as if
+the robot stood there, so it is centred when it enters a narrowing (``contour_following``).
 
 The paper's CFM is for a corridor ("When the robot moves in a narrow corridor ... CFM makes the robot
 navigate along the centerline of the corridor"). Ours asks for a wall: at least one side's obstacle (the
@@ -41,12 +42,26 @@ class CfmResult:
 
 
 def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
-                      cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0) -> CfmResult | None:
-    """PROTOTYPE: the passage at the robot and at cfm_lookahead ahead."""
+                      cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0,
+                      ahead: bool = True) -> CfmResult | None:
+    """The CFM target, or None when the robot is neither in a narrow passage nor ``cfm_lookahead`` short
+    of one. ``forward`` is the direction of travel (FSTM's subgoal, or GTM's target), which orients the
+    passage. ``release`` (m) widens the threshold while CFM is already active (``cfm_release``), so a
+    robot that drifts toward the centre of the passage does not hand itself back and forth between CFM
+    and FSTM.
+
+    The passage is read twice (ours): at the robot, as the paper's CFM does, and, with ``ahead`` (the
+    core asks for it while the global path is clear, so ``forward`` is where the plan goes), at the
+    station ``cfm_lookahead`` ahead along ``forward``, as if the robot stood there. Either being narrow
+    engages CFM. Only ahead (a narrowing coming up): the target is the centre there, so the robot is on the
+    centre line when it enters, instead of converging over the first half metre inside. Only here (the
+    narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the mean of the two
+    targets. In Fig. 7a this took the mean offset from the centre of what the furniture leaves from
+    0.072 to 0.022 m (3 seeds; docs/behavior.md, section 3)."""
     here = _passage(points, forward, cfg, robot, release)
     f = np.asarray(forward, dtype=np.float64)
     n = float(math.hypot(f[0], f[1]))
-    if n < 1e-9:
+    if not ahead or n < 1e-9:
         return here
     q = cfg.cfm_lookahead * f / n
     ahead = _passage(points - q, forward, cfg, robot, release)
@@ -61,11 +76,9 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
 
 
 def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
-             cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0) -> CfmResult | None:
-    """The CFM target, or None when the robot is not in a narrow passage. ``forward`` is the direction
-    of travel (FSTM's subgoal), which orients the passage. ``release`` (m) widens the threshold while CFM
-    is already active (``cfm_release``), so a robot that drifts toward the centre of the passage does not
-    hand itself back and forth between CFM and FSTM."""
+             cfg: BehaviorConfig, robot: RobotConfig, release: float) -> CfmResult | None:
+    """The narrow passage at the origin of ``points`` (P_i, P_j, P_c and P_c moved ``cfm_lookahead`` along
+    it), or None."""
     if len(points) == 0:
         return None
     r = np.hypot(points[:, 0], points[:, 1])
