@@ -219,7 +219,8 @@ def test_cfm_reads_the_passage_cfm_lookahead_ahead_and_is_centred_when_it_enters
     """The desk begins 0.6 m ahead: at the robot the corridor is wide (no CFM, as the paper's), but at the
     station 0.5 m ahead (cfm_lookahead) the desk is beside it, so CFM engages and its target is the middle
     of what the desk leaves, y = 0.3. Looking 0.3 m ahead sees only the desk's front: no CFM yet.
-    Beside the desk's end, the station ahead is past it: the robot's own P_c keeps it centred to the end."""
+    Beside the desk's end, the station ahead is past it: the robot's own P_c keeps it centred to the end.
+    Without ``ahead`` (the core's reading while the global path is blocked) only the robot's station."""
     ahead = contour_following(desk_in_corridor(0.6, 1.5), (1.0, 0.0), B, ROBOT)
     assert ahead is not None
     assert ahead.target[1] == pytest.approx(0.3, abs=CELL) and ahead.target[0] == pytest.approx(B.cfm_lookahead, abs=0.1)
@@ -228,6 +229,8 @@ def test_cfm_reads_the_passage_cfm_lookahead_ahead_and_is_centred_when_it_enters
     leaving = contour_following(desk_in_corridor(-1.0, 0.2), (1.0, 0.0), B, ROBOT)
     assert leaving is not None and leaving.target[1] == pytest.approx(0.3, abs=CELL)
     assert contour_following(desk_in_corridor(-3.0, -0.5), (1.0, 0.0), B, ROBOT) is None   # behind: wide
+    # Round an obstacle (the global path blocked) the core reads the robot's station only, as the paper
+    assert contour_following(desk_in_corridor(0.6, 1.5), (1.0, 0.0), B, ROBOT, ahead=False) is None
 
 
 def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():

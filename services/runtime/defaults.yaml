@@ -92,7 +92,8 @@ behavior:
   adjust_iterations: 12       # most P_col/P_count bends per FSTM candidate before it is rejected
   cfm_threshold: 0.45         # m from the robot's centre to a lateral obstacle that starts CFM
   cfm_passage: 1.2            # m; CFM centres only between lateral points closer together than this
-  cfm_lookahead: 0.5          # m ahead along the passage of CFM's target point P_c
+  cfm_lookahead: 0.5          # m ahead along the passage of CFM's target point P_c, and of the station where
+                              #   CFM also reads the passage while the global path is clear (ours)
   cfm_release: 0.10           # m added to cfm_threshold while CFM is active (hysteresis)
   cfm_wall: 1.0               # m one side of a passage must run along it for CFM (a corridor); between
                               #   shorter obstacles (poles, door jambs) FSTM's gap centre steers (0: any)
