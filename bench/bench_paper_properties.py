@@ -3,9 +3,9 @@
 For each seed and controller, one run of each paper scenario (``zenav.bench.run_one``), then from its
 trajectory and active modules:
 
-* 7a (narrow corridor): time share of CFM where the free width is below ``behavior.cfm_passage``, and the
-  mean |offset| of the robot's centre from the middle of the free width there ("the robot follows the
-  center of the path");
+* 7a (narrow corridor): time share of CFM where the furniture narrows the corridor, and the mean
+  |offset| of the robot's centre from the middle of the free width there ("the robot follows the
+  center of the path"; ``zenav.metrics.narrowed_offsets``, the campaigns' "narrowed offset");
 * 7b (U-trap): does the centre ever enter the trap (the box its walls span)? the first module to leave
   GTM, and whether the subgoal came from FSTM (the paper: "FSTM places subgoals outside");
 * 7c (crowd): path length against the planner's path with full knowledge of the world (the shortest
@@ -25,41 +25,20 @@ from pathlib import Path
 import numpy as np
 
 from navlib import scenario as scenarios
-from navlib.geometry import distance_to_boxes, distance_to_circles, path_length
+from navlib.geometry import path_length
 from services.planner.core import PlannerCore
 from services.runtime import load_config
 from zenav.bench import Case, RunSpec, SuiteOptions, run_one
+from zenav.metrics import narrowed_offsets
 
 
-def free_middle(sc, x: float, y: float, step: float = 0.01) -> float | None:
-    """The middle of the free interval (across y, at this x) that contains y, and its width."""
-    ys = np.arange(sc.world.bounds[1], sc.world.bounds[3] + step / 2, step)
-    pts = np.column_stack((np.full(len(ys), x), ys))
-    free = np.minimum(distance_to_boxes(pts, sc.boxes()), distance_to_circles(pts, sc.circles())) > 0.0
-    free &= (ys > sc.world.bounds[1]) & (ys < sc.world.bounds[3])
-    k = int(np.argmin(np.abs(ys - y)))
-    if not free[k]:
-        return None
-    lo = hi = k
-    while lo > 0 and free[lo - 1]:
-        lo -= 1
-    while hi < len(ys) - 1 and free[hi + 1]:
-        hi += 1
-    return (ys[lo] + ys[hi]) / 2.0, ys[hi] - ys[lo]
-
-
-def corridor(sc, result, passage: float) -> str:
-    traj = np.asarray(result.trajectory)
-    mods = result.modules
-    offs, cfm = [], []
-    for row, m in zip(traj, mods):
-        got = free_middle(sc, row[1], row[2])
-        if got is None or got[1] >= passage:
-            continue
-        offs.append(abs(row[2] - got[0]))
-        cfm.append(m == "CFM")
-    if not offs:
-        return "never in a stretch narrower than cfm_passage"
+def corridor(sc, result) -> str:
+    """CFM's share of the narrowed stretch, and the mean |offset| there from the middle of what the
+    furniture leaves (the campaigns' "narrowed offset", ``zenav.metrics.narrowed_offsets``)."""
+    rows, offs = narrowed_offsets(np.asarray(result.trajectory)[:, 1:3], sc)
+    if not len(offs):
+        return "never in a narrowed stretch"
+    cfm = [result.modules[k] == "CFM" for k in rows]
     return f"narrowed stretch: CFM {100 * np.mean(cfm):.0f} % of it, mean |centre offset| {np.mean(offs):.3f} m"
 
 
@@ -121,7 +100,7 @@ def main() -> int:
                         print(head, "-", m.reason, flush=True)
                         continue
                     if "corridor" in name:
-                        extra = corridor(sc, result, cfg.behavior.cfm_passage)
+                        extra = corridor(sc, result)
                     elif "utrap" in name:
                         extra = trap(sc, result)
                     elif "crowd" in name:

@@ -166,8 +166,9 @@ def test_the_narrowed_offset_is_from_the_middle_of_what_the_furniture_leaves(y, 
     assert 0.04 < NARROWED
     xs = np.arange(1.0, 9.0, 0.01)
     xy = np.column_stack((xs, np.full_like(xs, y)))
-    off = narrowed_offsets(xy, s)
+    rows, off = narrowed_offsets(xy, s)
     assert len(off) == pytest.approx(200, abs=2)             # the 2 m beside the desk, every 1 cm
+    assert np.all((xy[rows, 0] >= 3.99) & (xy[rows, 0] <= 6.01))
     assert np.allclose(off, narrowed, atol=1e-9)
     assert np.allclose(corridor_offsets(xy, s), abs(y - 1.0))
 

@@ -168,27 +168,29 @@ def corridor_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
 NARROWED = 0.05    # m of the corridor's width an obstacle must take before a stretch counts as narrowed
 
 
-def narrowed_offsets(xy: np.ndarray, scenario: Scenario) -> np.ndarray:
+def narrowed_offsets(xy: np.ndarray, scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     """For each position inside a corridor where the free width across it (two rays through the position,
     square to the corridor, against the static boxes, walls, polygons and cylinders) is at least
-    ``NARROWED`` below the corridor's width: its distance from the middle of that free width."""
+    ``NARROWED`` below the corridor's width: (its row in ``xy``, its distance from the middle of that free
+    width)."""
     from navlib.raycast import box_edges, raycast
     segments = [box_edges(scenario.boxes())]
     segments += [np.column_stack((p, np.roll(p, -1, axis=0))) for p in scenario.polygons()]
     segments = np.vstack(segments) if segments else np.empty((0, 4))
     circles = scenario.circles()
-    out = []
+    rows, out = [], []
     for c in scenario.corridors:
         inside = _in_corridor(xy, c)
         if inside is None:
             continue
         heading = math.atan2(inside[2][1], inside[2][0])
-        for x, y in xy[inside[0]]:
-            left, right = raycast((x, y, heading), np.array([math.pi / 2, -math.pi / 2]), segments, circles,
-                                  2.0 * c.width)
+        for k in np.flatnonzero(inside[0]):
+            left, right = raycast((xy[k, 0], xy[k, 1], heading), np.array([math.pi / 2, -math.pi / 2]), segments,
+                                  circles, 2.0 * c.width)
             if math.isfinite(left) and math.isfinite(right) and left + right <= c.width - NARROWED:
+                rows.append(k)
                 out.append(abs(left - right) / 2.0)
-    return np.asarray(out, dtype=np.float64)
+    return np.asarray(rows, dtype=np.int64), np.asarray(out, dtype=np.float64)
 
 
 def run_metrics(result, scenario: Scenario, *, controller: str = "kang2008", t_opt: float | None = None,
@@ -222,7 +224,7 @@ def run_metrics(result, scenario: Scenario, *, controller: str = "kang2008", t_o
         mrpb_safety=m_safety, mrpb_motion_efficiency=float(result.time) if len(traj) else math.nan,
         mrpb_velocity_smoothness=m_smooth)
     if len(traj) and scenario.corridors:
-        narrowed = narrowed_offsets(xy, scenario)
+        narrowed = narrowed_offsets(xy, scenario)[1]
         m.narrowed_offset_mean = float(narrowed.mean()) if len(narrowed) else math.nan
     m.pose_source = getattr(result, "pose_source", "")
     loc = getattr(result, "localization", None) or {}
