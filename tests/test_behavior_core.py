@@ -696,6 +696,26 @@ def test_a_box_beside_a_wall_drives_on_before_it_turns_away_from_it():
     assert c.linear == law.linear and 0.0 <= c.angular < law.angular
 
 
+def test_a_point_already_inside_the_margin_does_not_freeze_the_box():
+    """BARN's stand: the Jackal's box with a wall 0.222 m to its right (outside its body, 0.215 m, inside
+    its footprint grown by min_margin), its target ahead and 16 deg to the right. Rolled out with the
+    grown polygon every arc touches at once, and it would stand for ever; with a point inside the margin
+    the checks roll the bare footprint: it drives on along the wall, and it may back up along it. Clear of
+    the margin, the grown polygon is kept."""
+    from services.behavior.modules.common import backoff_room, check_polygon, front_distance, steer, strip_width
+    from navlib.footprint import grown
+    jackal = load_config(overrides=["robot.profile=jackal"])
+    b, r = jackal.behavior, jackal.robot
+    beside = wall(-0.6, -0.222, 0.8, -0.222)
+    assert np.array_equal(check_polygon(beside, b, r), np.asarray(r.footprint_polygon()))
+    off = wall(-0.6, -0.25, 0.8, -0.25)
+    assert np.allclose(check_polygon(off, b, r), grown(np.asarray(r.footprint_polygon()), b.min_margin))
+    front = front_distance(beside, strip_width(b, r), r.radius, 3.0)
+    c = steer((0.41, -0.12), front, 0.0, beside, b, r)
+    assert c.linear > 0.0 and c.angular >= -1e-9                   # on along the wall, not into it
+    assert backoff_room(beside, b.backoff_distance, b, r) == b.backoff_distance
+
+
 def test_the_arc_a_box_is_given_leaves_it_room_to_brake():
     """Random poles and targets: whenever steer lets the Jackal's box move on an arc, its footprint grown by
     min_margin stays clear along that arc for the reaction and braking distance beyond stop_distance (what

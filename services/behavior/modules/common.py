@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navlib.footprint import ROLLOUT_STEP, collision_time, grown
+from navlib.footprint import ROLLOUT_STEP, collision_time, grown, points_inside
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -132,8 +132,7 @@ def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float,
     near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
     if len(near) == 0:
         return horizon
-    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
-    t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
+    t_c = collision_time(check_polygon(near, cfg, robot), near, linear, angular, horizon / linear, 1)
     return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
 
 
@@ -225,6 +224,20 @@ def clearances(cfg: BehaviorConfig, robot: RobotConfig) -> tuple[float, float]:
     return robot.lateral_radius + cfg.safety_margin, robot.lateral_radius + cfg.min_margin
 
 
+def check_polygon(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -> np.ndarray:
+    """The polygon the turn, arc and rear checks roll out: the footprint grown by ``min_margin``, or the
+    bare footprint where a point is already inside the grown one. The margin is kept where it can be;
+    once a point is within it (the robot drifted there under the laser's lag), rolling the grown polygon
+    out would find it touching at once in every direction and the robot could never move off it (BARN
+    test world 258: it stood 36 s with a point 0.5 cm inside its margin). A circle is its 16-gon."""
+    fp = np.asarray(robot.footprint_polygon(), dtype=np.float64)
+    poly = grown(fp, cfg.min_margin)
+    reach = robot.radius + cfg.min_margin
+    near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach] \
+        if len(points) else points
+    return fp if len(near) and points_inside(poly, near).any() else poly
+
+
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
     """The angular speed to turn on the spot with: ``w`` if the footprint, grown by ``min_margin``, stays
     clear of every point while turning that way for ``turn_check`` seconds, else ``-w`` if the other way
@@ -232,7 +245,7 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
     its turning circle, turns as asked."""
     if w == 0.0 or room_to_turn(points, cfg, robot):
         return w
-    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
+    poly = check_polygon(points, cfg, robot)
     for cand in (w, -w):
         if collision_time(poly, points, 0.0, cand, cfg.turn_check, 1) is None:
             return cand
@@ -248,8 +261,8 @@ def backoff_room(points: np.ndarray, distance: float, cfg: BehaviorConfig, robot
     so never more than is clear. A circle backs up as its 16-gon."""
     if distance <= 0.0:
         return 0.0
-    poly = grown(np.asarray(robot.footprint_polygon()), cfg.min_margin)
-    t_c = collision_time(poly, points, -BACKOFF_CHECK_SPEED, 0.0, distance / BACKOFF_CHECK_SPEED, 1)
+    t_c = collision_time(check_polygon(points, cfg, robot), points, -BACKOFF_CHECK_SPEED, 0.0,
+                         distance / BACKOFF_CHECK_SPEED, 1)
     if t_c is None:
         return distance
     return max(0.0, (t_c - ROLLOUT_STEP) * BACKOFF_CHECK_SPEED)
