@@ -56,23 +56,23 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     engages CFM. Only ahead (a narrowing coming up): the target is the centre there, so the robot is on the
     centre line when it enters, instead of converging over the first half metre inside. Only here (the
     narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the mean of the two
-    targets. In Fig. 7a this took the mean offset from the centre of what the furniture leaves from
-    0.072 to 0.022 m (3 seeds; docs/behavior.md, section 3)."""
+    targets. In Fig. 7a this took the mean offset from the middle of what the furniture leaves from
+    0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3)."""
     here = _passage(points, forward, cfg, robot, release)
     f = np.asarray(forward, dtype=np.float64)
     n = float(math.hypot(f[0], f[1]))
     if not ahead or n < 1e-9:
         return here
     q = cfg.cfm_lookahead * f / n
-    ahead = _passage(points - q, forward, cfg, robot, release)
-    if ahead is None:
+    there = _passage(points - q, forward, cfg, robot, release)
+    if there is None:
         return here
-    ahead = CfmResult(left=ahead.left + q, right=ahead.right + q, centre=ahead.centre + q,
-                      target=ahead.centre + q, width=ahead.width)
+    there = CfmResult(left=there.left + q, right=there.right + q, centre=there.centre + q,
+                      target=there.centre + q, width=there.width)
     if here is None:
-        return ahead
+        return there
     return CfmResult(left=here.left, right=here.right, centre=here.centre,
-                     target=(here.target + ahead.target) / 2.0, width=min(here.width, ahead.width))
+                     target=(here.target + there.target) / 2.0, width=min(here.width, there.width))
 
 
 def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,

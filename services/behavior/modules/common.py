@@ -124,8 +124,9 @@ ARC_TURNS = (1.0, 0.5, 0.25, 0.0)   # fractions of the law's w tried, widest tur
 
 def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float, cfg: BehaviorConfig,
               robot: RobotConfig) -> float:
-    """How far (m, up to ``horizon``) the footprint polygon grown by ``min_margin`` drives along the arc
-    of (linear > 0, angular) before it would touch a point: the last clear pose of the shared rollout
+    """How far (m, up to ``horizon``) the footprint polygon (:func:`check_polygon`: grown by ``min_margin``)
+    drives along the arc of (linear > 0, angular) before it would touch a point: the last clear pose of the
+    shared rollout
     (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear. A box's
     corners swing outside the straight strip on an arc: this is what they sweep."""
     reach = horizon + robot.radius + cfg.min_margin
@@ -239,8 +240,8 @@ def check_polygon(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -
 
 
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
-    """The angular speed to turn on the spot with: ``w`` if the footprint, grown by ``min_margin``, stays
-    clear of every point while turning that way for ``turn_check`` seconds, else ``-w`` if the other way
+    """The angular speed to turn on the spot with: ``w`` if the footprint (:func:`check_polygon`: grown by
+    ``min_margin``) stays clear of every point while turning that way for ``turn_check`` seconds, else ``-w`` if the other way
     is clear, else 0 (a corner would touch a point either way). A circle, or a robot with nothing inside
     its turning circle, turns as asked."""
     if w == 0.0 or room_to_turn(points, cfg, robot):
@@ -256,8 +257,8 @@ BACKOFF_CHECK_SPEED = 0.5     # m/s of the rear rollout: poses every 2.5 cm (ROL
 
 
 def backoff_room(points: np.ndarray, distance: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
-    """How far (m, up to ``distance``) the footprint, grown by ``min_margin``, can back straight up before
-    it would touch a point (the local map's, base frame): the last clear pose of a rollout every 2.5 cm,
+    """How far (m, up to ``distance``) the footprint (:func:`check_polygon`: grown by ``min_margin``) can
+    back straight up before it would touch a point (the local map's, base frame): the last clear pose of a rollout every 2.5 cm,
     so never more than is clear. A circle backs up as its 16-gon."""
     if distance <= 0.0:
         return 0.0
