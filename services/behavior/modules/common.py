@@ -126,9 +126,8 @@ def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float,
               robot: RobotConfig) -> float:
     """How far (m, up to ``horizon``) the footprint polygon (:func:`check_polygon`: grown by ``min_margin``)
     drives along the arc of (linear > 0, angular) before it would touch a point: the last clear pose of the
-    shared rollout
-    (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear. A box's
-    corners swing outside the straight strip on an arc: this is what they sweep."""
+    shared rollout (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear.
+    A box's corners swing outside the straight strip on an arc: this is what they sweep."""
     reach = horizon + robot.radius + cfg.min_margin
     near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
     if len(near) == 0:
