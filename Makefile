@@ -3,16 +3,20 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# pip as on a fresh machine: PyPI alone, whatever this machine's pip configuration and PIP_* variables say
+# (pip --isolated, no config file). Behind a mirror or offline, keep yours: make test PIP_ISOLATION=
+PIP_ISOLATION ?= PIP_CONFIG_FILE=/dev/null
+PIP := $(PIP_ISOLATION) $(BIN)/python -m pip $(if $(PIP_ISOLATION),--isolated) --disable-pip-version-check
 
 .PHONY: demo test bench venv clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(PIP) install --quiet --upgrade pip
 
 # Reinstall when the project metadata changes; the editable install picks up code edits by itself.
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(PIP) install --quiet -e '.[test]'
 	touch $(STAMP)
 
 venv: $(STAMP)
