@@ -123,16 +123,17 @@ ARC_TURNS = (1.0, 0.5, 0.25, 0.0)   # fractions of the law's w tried, widest tur
 
 
 def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float, cfg: BehaviorConfig,
-              robot: RobotConfig) -> float:
+              robot: RobotConfig, poly: np.ndarray | None = None) -> float:
     """How far (m, up to ``horizon``) the footprint polygon (:func:`check_polygon`: grown by ``min_margin``)
     drives along the arc of (linear > 0, angular) before it would touch a point: the last clear pose of the
     shared rollout (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear.
-    A box's corners swing outside the straight strip on an arc: this is what they sweep."""
-    reach = horizon + robot.radius + cfg.min_margin
-    near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
+    A box's corners swing outside the straight strip on an arc: this is what they sweep. ``poly``: that
+    polygon when the caller has it already (:func:`steer` checks several arcs on the same points)."""
+    near = within(points, horizon + robot.radius + cfg.min_margin)
     if len(near) == 0:
         return horizon
-    t_c = collision_time(check_polygon(near, cfg, robot), near, linear, angular, horizon / linear, 1)
+    poly = check_polygon(near, cfg, robot) if poly is None else poly
+    t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
     return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
 
 
@@ -150,9 +151,11 @@ def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: flo
     if not robot.footprint or command.linear <= 0.0 or command.angular == 0.0:
         return command
     horizon = min(front, cfg.slow_distance)
+    near = within(points, horizon + robot.radius + cfg.min_margin)   # every arc below stays within horizon
+    poly = check_polygon(near, cfg, robot)
     longest, w = -1.0, command.angular
     for fraction in ARC_TURNS:
-        arc = arc_front(points, command.linear, command.angular * fraction, horizon, cfg, robot)
+        arc = arc_front(near, command.linear, command.angular * fraction, horizon, cfg, robot, poly)
         if arc >= horizon - EPS:
             return Command(command.linear, command.angular * fraction)
         if arc > longest + EPS:
@@ -162,7 +165,7 @@ def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: flo
         v = drive_to(target, used, clearance, cfg, robot, in_place).linear
         if v <= 0.0:
             break
-        arc = arc_front(points, v, w, used, cfg, robot)
+        arc = arc_front(near, v, w, used, cfg, robot, poly)
         if arc >= used - EPS:
             return Command(v, w)
         used = arc
@@ -232,10 +235,13 @@ def check_polygon(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig) -
     test world 258: it stood 36 s with a point 0.5 cm inside its margin). A circle is its 16-gon."""
     fp = np.asarray(robot.footprint_polygon(), dtype=np.float64)
     poly = grown(fp, cfg.min_margin)
-    reach = robot.radius + cfg.min_margin
-    near = points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach] \
-        if len(points) else points
+    near = within(points, robot.radius + cfg.min_margin)
     return fp if len(near) and points_inside(poly, near).any() else poly
+
+
+def within(points: np.ndarray, reach: float) -> np.ndarray:
+    """The points (N x 2, base frame) no farther than ``reach`` from the robot's centre."""
+    return points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
 
 
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
