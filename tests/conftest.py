@@ -5,7 +5,7 @@ import tempfile
 
 import pytest
 
-from zenav.testing import Probe, Router
+from zenav.testing import Probe, Router, ServiceProcess
 
 # Services started by tests keep their state (e-stop journal, credentials) in a directory of this test
 # session, never in the user's state directory. Credentials are named on their own, so a test that gives
@@ -30,3 +30,24 @@ def router():
 def probe(router):
     with Probe(router.endpoint) as p:
         yield p
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    item.stash[_FIRST_PROCESS] = len(ServiceProcess.started)
+    yield
+    del ServiceProcess.started[item.stash[_FIRST_PROCESS]:]     # keep no test's processes past it
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failing test's report ends with the log tail of every service process it started, so a failure
+    on a CI machine can be read from its output alone."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed and call.when == "call":
+        for proc in ServiceProcess.started[item.stash.get(_FIRST_PROCESS, 0):]:
+            report.sections.append((f"service log: {proc.name} ({proc.log_path})", proc.log_tail()))
+
+
+_FIRST_PROCESS = pytest.StashKey[int]()

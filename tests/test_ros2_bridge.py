@@ -123,7 +123,7 @@ def test_fake_ros_node_sees_scan_and_tf_and_its_goal_drives_the_stack(tmp_path):
                 probe.record(suffix)
             procs = [ServiceProcess(n, stack.endpoint, *a, log_dir=tmp_path) for n, a in (
                 ("planner", ("--scenario", scen_file)), ("sensor_sim", ("--scenario", scen_file, "--lockstep")),
-                ("motor_bridge", ()), ("local_map", ()), ("behavior", ()),
+                ("motor_bridge", ("--watchdog-clock", "base")), ("local_map", ()), ("behavior", ()),
                 ("ros2_bridge", ("--ros2-connect", ros_router.endpoint)))]
             probe.wait_alive("planner", "sensor_sim", "motor_bridge", "local_map", "behavior", "ros2_bridge",
                              timeout=40.0)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from schemas import (MESSAGE_FOR_KEY, BaseState, Goal, LaserScan, Odometry, Pose, VelocityCommand, keys)
+from schemas import (MESSAGE_FOR_KEY, BaseState, Goal, LaserScan, Odometry, Pose, SimClock, VelocityCommand, keys)
 from navlib import scenario as scenario_mod
 from zenav.run import StackOptions, run_scenario
 from zenav.testing import ServiceProcess, free_port, wait_until
@@ -62,6 +62,27 @@ def test_motor_bridge_stops_the_base_when_commands_stop(router, probe, tmp_path)
         odom = probe.wait_for(keys.ODOM, lambda o: o.stamp == pytest.approx(10.7), timeout=10)
         assert odom.pose.x == pytest.approx(0.28)
         assert svc.alive, svc.log()
+
+
+def test_motor_bridge_on_the_receive_clock_warns_a_lockstep_simulator(router, probe, tmp_path):
+    """The watchdog's clock must match the simulator's mode; the mismatch is said once, not guessed."""
+    probe.record(keys.MOTOR_BRIDGE_STATUS)
+
+    def two_more_statuses():                 # what was put before them has been read (0.5 s apart)
+        n = len(probe.got(keys.MOTOR_BRIDGE_STATUS))
+        wait_until(lambda: len(probe.got(keys.MOTOR_BRIDGE_STATUS)) >= n + 2, 10.0, "two more statuses")
+
+    for args, warned in (((), 1), (("--watchdog-clock", "base"), 0)):
+        with ServiceProcess("motor_bridge", router.endpoint, *args, log_dir=tmp_path / str(warned)) as svc:
+            probe.wait_alive("motor_bridge")
+            probe.put(keys.SIM_CLOCK, SimClock(stamp=0.0, step=0, lockstep=False))   # realtime: no word
+            two_more_statuses()
+            assert "--watchdog-clock base" not in svc.log()
+            for k in range(1, 4):
+                probe.put(keys.SIM_CLOCK, SimClock(stamp=0.1 * k, step=k, lockstep=True))
+            two_more_statuses()
+            assert svc.log().count("--watchdog-clock base") == warned, svc.log()
+            assert svc.alive
 
 
 def test_garbage_on_every_key_leaves_every_service_alive(router, probe, tmp_path):

@@ -171,7 +171,12 @@ class Probe:
 
 
 class ServiceProcess:
-    """One real service process (``python -m services.<name>``) connected to a router."""
+    """One real service process (``python -m services.<name>``) connected to a router.
+
+    Every one started is remembered in ``started`` (in order), so a failing test's report can show the
+    logs of the processes it ran (tests/conftest.py)."""
+
+    started: list[ServiceProcess] = []
 
     def __init__(self, name: str, endpoint: str, *args: str, env: dict[str, str] | None = None,
                  log_dir: str | os.PathLike | None = None):
@@ -182,6 +187,14 @@ class ServiceProcess:
         cmd = [sys.executable, "-m", f"services.{name}", "--connect", endpoint, *args]
         full_env = {**os.environ, "PYTHONUNBUFFERED": "1", "ZENAV_PARENT_PID": str(os.getpid()), **(env or {})}
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, env=full_env)
+        ServiceProcess.started.append(self)
+
+    def log_tail(self, lines: int = 40) -> str:
+        """The last ``lines`` lines of the log (what a failure report shows)."""
+        try:
+            return "\n".join(self.log().splitlines()[-lines:])
+        except OSError as exc:
+            return f"(log unreadable: {exc})"
 
     @property
     def alive(self) -> bool:

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import time
 
-from schemas import (BaseCommand, BaseState, EStop, LaserScan, MotorBridgeStatus, Odometry, Pose, VelocityCommand,
-                     keys)
+from schemas import (BaseCommand, BaseState, EStop, LaserScan, MotorBridgeStatus, Odometry, Pose, SimClock,
+                     VelocityCommand, keys)
 from services.runtime import Node, run_service, service_parser
 from services.runtime.state_store import StateError, StateStore
 
@@ -44,6 +44,9 @@ class MotorBridgeService:
         if backend == "sim":
             self.pub_base = node.publisher(keys.BASE_CMD, BaseCommand)
             node.subscribe(keys.BASE_STATE, BaseState, self.on_base_state)
+            if clock == "receive":
+                self._clock_warned = False
+                node.subscribe(keys.SIM_CLOCK, SimClock, self.on_sim_clock, depth=1)
         else:
             if not port:
                 raise SystemExit("motor_bridge: --port URL is required with the p2os backend")
@@ -161,6 +164,14 @@ class MotorBridgeService:
             stop = self.core.tick(stamp)
             if stop is not None:
                 self.send(stop, stamp, -1)
+
+    def on_sim_clock(self, msg: SimClock) -> None:
+        """A lockstep simulator's wall pace is not its time: a watchdog on the receive clock trips whenever
+        the pipeline is slow and judges commands against whichever scan came last. Said once."""
+        if msg.lockstep and not self._clock_warned:
+            self._clock_warned = True
+            self.node.log.warning("the simulator runs lockstep but the watchdog is on the receive clock: "
+                                  "pass --watchdog-clock base (zenav up does) for a deterministic run")
 
     def on_base_state(self, st: BaseState) -> None:
         self.publish_odom(st.stamp, st.pose.as_tuple(), st.linear, st.angular)
