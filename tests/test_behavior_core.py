@@ -189,12 +189,32 @@ def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):
     rng = np.random.default_rng(5)
     scenes = [(random_clutter(rng), rng.uniform(-1.0, 1.0)) for _ in range(12)]
     compiled = [free_space_tracking(p, g, None, B, ROBOT, CELL) for p, g in scenes]
+    # CFM's wall length from every point of each scene, along a random direction
+    walls = [(p, p[k], (math.cos(a), math.sin(a))) for p, _ in scenes
+             for k, a in zip(rng.integers(0, len(p), 5), rng.uniform(-math.pi, math.pi, 5))]
+    lengths = [wall_length(p, q, u, B.cfm_wall, cluster_distance(B, ROBOT)) for p, q, u in walls]
+    assert 0.0 < np.median(lengths) and max(lengths) > B.cfm_wall > min(lengths)    # both answers occur
+    def corridor():                       # a random corridor round the robot, broken walls, clutter
+        a, w, c = rng.uniform(-0.4, 0.4), rng.uniform(0.55, 2.0), rng.uniform(-0.2, 0.2)
+        u, n = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+        sides = [wall(*(n * (c + s * w / 2) - 2 * u), *(n * (c + s * w / 2) + rng.uniform(0.3, 3.0) * u))
+                 for s in (1, -1)]
+        pts = np.vstack(sides + [random_clutter(rng)[::3]])
+        return pts[rng.uniform(size=len(pts)) > 0.1], rng.uniform(-0.5, 0.5)
+    lanes = [corridor() for _ in range(24)]
+    passages = [contour_following(p, (math.cos(g), math.sin(g)), B, ROBOT) for p, g in lanes]
+    assert 3 < sum(c is not None for c in passages) < len(lanes)           # both answers occur
     for k in kernels.KERNELS:
         monkeypatch.setattr(kernels, k.__name__, k.py_func)
     for (p, g), c in zip(scenes, compiled):
         i = free_space_tracking(p, g, None, B, ROBOT, CELL)
         assert i.chosen == c.chosen and i.bends == c.bends and np.allclose(i.gaps, c.gaps)
         assert (i.path is None) == (c.path is None) and (i.path is None or np.allclose(i.path, c.path))
+    for (p, q, u), c in zip(walls, lengths):
+        assert wall_length(p, q, u, B.cfm_wall, cluster_distance(B, ROBOT)) == pytest.approx(c, abs=1e-12)
+    for (p, g), c in zip(lanes, passages):
+        i = contour_following(p, (math.cos(g), math.sin(g)), B, ROBOT)
+        assert (i is None) == (c is None) and (i is None or np.allclose(i.target, c.target))
 
 
 # --- CFM ----------------------------------------------------------------------------------------------
@@ -280,6 +300,9 @@ def test_a_wall_ends_at_a_break_the_robot_could_pass():
     assert wall_length(across, across[0], along, 3.0, link) == pytest.approx(0.0, abs=0.01)
     tilted = wall(-1.0, 0.2, 1.0, 0.6)                 # a corridor wall 11 deg off the passage
     assert wall_length(tilted, tilted[20], along, 1.0, link) > 1.5
+    long = wall(-1.5, 0.4, 1.5, 0.4)                   # only what lies within the horizon counts
+    assert wall_length(long, np.array([0.0, 0.4]), along, 1.0, link) == pytest.approx(2.0, abs=0.03)
+    assert wall_length(long, np.array([0.0, 0.4]), along, 0.01, link) == 0.0       # one point: no wall
 
 
 def test_selector_enters_cfm_from_fstm_in_a_narrow_passage():

@@ -27,6 +27,7 @@ import numpy as np
 
 from services.runtime.config import BehaviorConfig, RobotConfig
 
+from . import kernels
 from .common import clearances, cluster_distance
 
 LATERAL_MIN, LATERAL_MAX = math.pi / 4, 3 * math.pi / 4
@@ -58,40 +59,35 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the mean of the two
     targets. In Fig. 7a this took the mean offset from the middle of what the furniture leaves from
     0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3)."""
-    here = _passage(points, forward, cfg, robot, release)
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    here = _passage(pts, np.zeros(2), forward, cfg, robot, release)
     f = np.asarray(forward, dtype=np.float64)
     n = float(math.hypot(f[0], f[1]))
     if not ahead or n < 1e-9:
         return here
-    q = cfg.cfm_lookahead * f / n
-    there = _passage(points - q, forward, cfg, robot, release)
+    there = _passage(pts, cfg.cfm_lookahead * f / n, forward, cfg, robot, release)
     if there is None:
         return here
-    there = CfmResult(left=there.left + q, right=there.right + q, centre=there.centre + q,
-                      target=there.centre + q, width=there.width)
+    there = CfmResult(left=there.left, right=there.right, centre=there.centre, target=there.centre,
+                      width=there.width)
     if here is None:
         return there
     return CfmResult(left=here.left, right=here.right, centre=here.centre,
                      target=(here.target + there.target) / 2.0, width=min(here.width, there.width))
 
 
-def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
+def _passage(points: np.ndarray, station: np.ndarray, forward: tuple[float, float] | np.ndarray,
              cfg: BehaviorConfig, robot: RobotConfig, release: float) -> CfmResult | None:
-    """The narrow passage at the origin of ``points`` (P_i, P_j, P_c and P_c moved ``cfm_lookahead`` along
-    it), or None."""
+    """The narrow passage at ``station`` (P_i, P_j, P_c and P_c moved ``cfm_lookahead`` along it, in the
+    frame of ``points``), or None. The lateral points are those at a bearing of 45 to 135 deg either way
+    from the station and within ``cfm_passage`` of it (``kernels.lateral_nearest``)."""
     if len(points) == 0:
         return None
-    r = np.hypot(points[:, 0], points[:, 1])
-    b = np.abs(np.arctan2(points[:, 1], points[:, 0]))
-    lateral = (b >= LATERAL_MIN) & (b <= LATERAL_MAX) & (r <= cfg.cfm_passage)
-    left, right = lateral & (points[:, 1] > 0), lateral & (points[:, 1] < 0)
-    if not left.any() or not right.any():
+    sx, sy = float(station[0]), float(station[1])
+    i, j, ri, rj = kernels.lateral_nearest(points, sx, sy, LATERAL_MIN, LATERAL_MAX, cfg.cfm_passage)
+    if i < 0 or j < 0 or min(ri, rj) >= cfg.cfm_threshold + release:
         return None
-    i = int(np.flatnonzero(left)[r[left].argmin()])
-    j = int(np.flatnonzero(right)[r[right].argmin()])
-    if min(r[i], r[j]) >= cfg.cfm_threshold + release:
-        return None
-    pi, pj = points[i].astype(np.float64), points[j].astype(np.float64)
+    pi, pj = points[i], points[j]
     d = pi - pj
     width = float(math.hypot(d[0], d[1]))
     _, minimum = clearances(cfg, robot)
@@ -106,25 +102,15 @@ def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
         return None                                  # two compact obstacles: a gap, FSTM's
     centre = (pi + pj) / 2.0
     target = centre + cfg.cfm_lookahead * tangent
-    return CfmResult(left=pi, right=pj, centre=centre, target=target, width=width)
+    return CfmResult(left=pi.copy(), right=pj.copy(), centre=centre, target=target, width=width)
 
 
 def wall_length(points: np.ndarray, anchor: np.ndarray, along: np.ndarray, horizon: float, link: float) -> float:
     """How far the obstacle through ``anchor`` runs along the unit direction ``along`` within ``horizon``
     of it: the points linked to it by steps shorter than ``link`` (a break the robot could pass ends it).
-    Measured along the passage, so the wall a door is set in (across the way) is as short as its jamb."""
-    rel = np.asarray(points, dtype=np.float64) - anchor
-    r2 = np.einsum("ij,ij->i", rel, rel)
-    within = r2 <= horizon * horizon
-    near = rel[within]
-    if len(near) < 2:
-        return 0.0
-    linked = ((near[:, None, :] - near[None, :, :]) ** 2).sum(axis=2) < link * link
-    part = r2[within].argmin() == np.arange(len(near))          # the anchor itself
-    while True:
-        grown = linked[part].any(axis=0)
-        if (grown == part).all():
-            break
-        part = grown | part
-    s = near[part] @ along
-    return float(s.max() - s.min())
+    Measured along the passage, so the wall a door is set in (across the way) is as short as its jamb.
+    The points within ``horizon`` of the anchor are flooded from the nearest of them (the first of equals)
+    by ``kernels.linked_extent``; fewer than two of them give 0."""
+    return float(kernels.linked_extent(np.ascontiguousarray(points, dtype=np.float64), float(anchor[0]),
+                                       float(anchor[1]), float(along[0]), float(along[1]), float(horizon),
+                                       float(link)))

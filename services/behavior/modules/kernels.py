@@ -1,6 +1,6 @@
 """The loops of a behavior cycle, compiled with numba: FSTM's histogram binning (step 1 of
 ``fstm.py``), gap positions (step 3) and path adjustment (step 5) with its final check, GTM's projection
-on the path and blocking check, the front distance and the filter of non-finite points.
+on the path and blocking check, the front distance, the filter of non-finite points and CFM's wall length.
 
 The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py`` and ``common.py``, whose wrappers
 are the only callers; these are plain loops over the points (no numpy call per step: a bend written
@@ -409,9 +409,71 @@ def project_on(xy, lo, hi, px, py):
     return best, bt, bl2, bd
 
 
+@njit(cache=True)
+def linked_extent(points, ax, ay, ux, uy, horizon, link):
+    """``cfm.wall_length``: the extent along the unit (ux, uy) of the points within ``horizon`` of the
+    anchor (ax, ay) linked to the nearest of them (the first of equals) by steps shorter than ``link``; 0
+    with fewer than two such points. Coordinates are taken relative to the anchor first, as the
+    definition reads."""
+    n = len(points)
+    rx, ry = np.empty(n), np.empty(n)
+    m, seed, best = 0, 0, np.inf
+    h2 = horizon * horizon
+    for i in range(n):
+        x, y = points[i, 0] - ax, points[i, 1] - ay
+        d2 = x * x + y * y
+        if d2 <= h2:
+            if d2 < best:
+                seed, best = m, d2
+            rx[m], ry[m] = x, y
+            m += 1
+    if m < 2:
+        return 0.0
+    l2 = link * link
+    part = np.zeros(m, np.bool_)
+    stack = np.empty(m, np.int64)
+    part[seed], stack[0], top = True, seed, 1
+    lo, hi = np.inf, -np.inf
+    while top > 0:                       # flood fill from the seed over links shorter than ``link``
+        top -= 1
+        i = stack[top]
+        s = rx[i] * ux + ry[i] * uy
+        lo, hi = min(lo, s), max(hi, s)
+        for j in range(m):
+            if not part[j]:
+                dx, dy = rx[i] - rx[j], ry[i] - ry[j]
+                if dx * dx + dy * dy < l2:
+                    part[j] = True
+                    stack[top] = j
+                    top += 1
+    return hi - lo
+
+
+@njit(cache=True)
+def lateral_nearest(points, ox, oy, lat_min, lat_max, horizon):
+    """``cfm._passage``'s P_i and P_j: of the points seen from (ox, oy) at a bearing whose magnitude is in
+    [lat_min, lat_max] and within ``horizon``, the nearest on the left (y > 0) and on the right (y < 0)
+    (the first of equals). Returns (i, j, r_i, r_j); -1 where a side has none."""
+    i, j, ri, rj = -1, -1, np.inf, np.inf
+    for k in range(len(points)):
+        x, y = points[k, 0] - ox, points[k, 1] - oy
+        r = math.hypot(x, y)
+        if r > horizon or y == 0.0:
+            continue
+        b = abs(math.atan2(y, x))
+        if b < lat_min or b > lat_max:
+            continue
+        if y > 0.0:
+            if r < ri:
+                i, ri = k, r
+        elif r < rj:
+            j, rj = k, r
+    return i, j, ri, rj
+
+
 #: every compiled kernel; ``k.py_func`` is its reference (the same source, interpreted)
 KERNELS = (histogram_bins, gap_positions, polyline_blocks, adjust_path, blocked_at, finite_rows, front_distance,
-           project_on)
+           project_on, linked_extent, lateral_nearest)
 
 _warm = False
 
@@ -432,4 +494,6 @@ def warm_up() -> None:
     blocked_at(finite_rows(xy), np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27, 2.0)
     front_distance(finite_rows(xy), 0.25, 0.0, 3.0)
     project_on(finite_rows(xy), 0, 3, 0.5, 0.1)
+    linked_extent(finite_rows(xy), 1.0, 0.1, 0.0, 1.0, 1.0, 0.55)
+    lateral_nearest(finite_rows(xy), 0.0, 0.0, 0.78, 2.36, 1.2)
     _warm = True
