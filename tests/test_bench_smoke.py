@@ -49,3 +49,4 @@ def test_paper_scenario_succeeds_without_collision(name, tmp_path):
 def test_barn_train_world_succeeds_without_collision(index, tmp_path):
     assert index % bm.BARN_TEST_EVERY != 0, "the smoke suite must not run test worlds"
     _run(Case(bm.barn_scenario(DATA, index), bm.barn_reference(DATA, index).t_opt, "barn-train"), tmp_path)
+

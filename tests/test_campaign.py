@@ -14,8 +14,9 @@ from navlib.scenario import Scenario
 from zenav import campaign
 from zenav.bench import Case, SuiteOptions, run_suite
 
-# Wall-clock-dependent columns; everything else of a lockstep run is determined by scenario and seed.
-WALL = {"wall_time", "speedup"}
+# Wall-clock-dependent columns, and the re-run command (it names the folder the run wrote its scenario
+# file to); everything else of a lockstep run is determined by scenario and seed.
+WALL = {"wall_time", "speedup", "command"}
 
 
 def test_shards_partition_the_runs_and_spread_over_them():
@@ -95,6 +96,9 @@ def test_parallel_shards_merge_into_the_serial_runs_table(tmp_path):
     assert [r["scenario"] for r in _rows(tmp_path / "shard0")] == ["tiny0", "tiny2"]
     campaign.merge([tmp_path / "shard1", tmp_path / "shard0"], tmp_path / "merged")
     assert _rows(tmp_path / "merged") == _rows(tmp_path / "serial")
+    merged = json.loads((tmp_path / "merged" / "results.json").read_text())
+    assert [r["command"].split()[3].startswith(str(tmp_path / f"shard{i % 2}")) for i, r in enumerate(merged)] \
+        == [True] * 3          # each merged row still re-runs from its shard's scenario file
     assert _tables(tmp_path / "merged") == _tables(tmp_path / "serial")
 
 
@@ -145,3 +149,32 @@ def test_a_run_stopped_at_its_first_contact_says_so(tmp_path):
     rows = run_suite([case], SuiteOptions(out=tmp_path / "ram", pictures=False), suite_name="ram", quiet=True)
     assert rows[0].collision and not rows[0].success
     assert "the run ended at the first contact" in rows[0].reason and "interrupted" not in rows[0].reason
+
+
+@pytest.mark.parametrize("conditions, profile, pose", [("realistic", None, None), ("ideal", "jackal", "odom")])
+def test_the_rerun_command_gives_zenav_up_the_runs_own_configuration(tmp_path, conditions, profile, pose):
+    """Each row carries the ``zenav up`` command that repeats it: the scenario file the bench wrote, and
+    the case's own config items (a BARN challenge case's no-map, odometry-pose items), the suite's and
+    the controller, in the bench's order, so every service gets the same configuration."""
+    import shlex
+
+    from navlib import scenario as scenario_mod
+    from zenav import benchmarks
+    from zenav.bench import RunSpec, rerun_command, stack_options
+    from zenav.cli import build_parser, up_options
+    from zenav.run import stack_overrides
+
+    scen = benchmarks.write_scenario(scenario_mod.load("paper_b_utrap").model_copy(update={"seed": 3}), tmp_path / "s3")
+    case = Case(scen, None, "x", ("planner.learn_from_local_map=true", "sim.pose_source=odom"))
+    opts = SuiteOptions(out=tmp_path, config=str(tmp_path / "my config.yaml"), overrides=["behavior.k2=0.3"],
+                        conditions=conditions, robot_profile=profile, pose=pose)
+    bench = stack_options(RunSpec(case, "dwa", 3, 0), opts, 0)
+    argv = shlex.split(rerun_command(scen, bench))
+    assert argv[:2] == ["zenav", "up"]
+    args = build_parser().parse_args(argv[1:])
+    up = up_options(args, tmp_path / "logs")
+    again = scenario_mod.load(args.scenario)
+    assert again.seed == 3 and again.model_dump(exclude={"path"}) == scen.model_dump(exclude={"path"})
+    assert stack_overrides(again, up) == stack_overrides(scen, bench)
+    assert stack_overrides(scen, bench)[-4:] == [*case.overrides, "behavior.k2=0.3", "behavior.controller=dwa"]
+    assert (up.config, up.mode, up.controller) == (bench.config, "lockstep", None)

@@ -33,6 +33,7 @@ import json
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -175,7 +176,7 @@ def _failed_row(spec: RunSpec, reason: str) -> RunMetrics:
 
 def run_one(spec: RunSpec, opts: SuiteOptions, progress=None) -> tuple[RunMetrics, object | None, Scenario]:
     """Run one case; never raises (a crash becomes a failed row)."""
-    from .run import StackOptions, run_scenario
+    from .run import run_scenario
     from .testing import free_port
 
     scen = spec.case.scenario.model_copy(update={"seed": spec.seed, "name": spec.case.scenario.name})
@@ -191,22 +192,51 @@ def run_one(spec: RunSpec, opts: SuiteOptions, progress=None) -> tuple[RunMetric
         if progress is not None:
             progress(truth, state, status)
 
-    # the controller goes in as config (behavior.controller), which every service reads the same way
-    stack = StackOptions(mode="lockstep", port=free_port(), config=opts.config,
-                         overrides=[*spec.case.overrides, *opts.overrides, f"behavior.controller={spec.controller}"],
-                         log_dir=opts.out / "logs" / spec.label,
-                         wall_limit=opts.wall_limit, conditions=opts.conditions, robot_profile=opts.robot_profile, pose=opts.pose,
-                         # each run its own journals: runs (and parallel suites) never share an e-stop or goal
-                         state_dir=opts.out / "state" / spec.label)
+    stack = stack_options(spec, opts, free_port())
+    command = rerun_command(scen, stack)
     try:
         result = run_scenario(scen, stack, progress=on_progress,
                               should_stop=lambda: "the run ended at the first contact" if collided["flag"] else "")
     except Exception as exc:        # noqa: BLE001
         detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
-        return _failed_row(spec, f"crashed: {detail}"), None, scen
+        failed = _failed_row(spec, f"crashed: {detail}")
+        failed.command = command
+        return failed, None, scen
     metrics = run_metrics(result, scen, controller=spec.controller, t_opt=spec.case.t_opt,
                           safety_distance=opts.safety_distance, robot_radius=_robot_radius(stack, scen))
+    metrics.command = command
     return metrics, result, scen
+
+
+def stack_options(spec: RunSpec, opts: SuiteOptions, port: int):
+    """The launcher's options for one run: lockstep on its own router ``port``, its own logs and journals."""
+    from .run import StackOptions
+
+    # the controller goes in as config (behavior.controller), which every service reads the same way
+    return StackOptions(mode="lockstep", port=port, config=opts.config,
+                        overrides=[*spec.case.overrides, *opts.overrides, f"behavior.controller={spec.controller}"],
+                        log_dir=opts.out / "logs" / spec.label,
+                        wall_limit=opts.wall_limit, conditions=opts.conditions, robot_profile=opts.robot_profile,
+                        pose=opts.pose,
+                        # each run its own journals: runs (and parallel suites) never share an e-stop or goal
+                        state_dir=opts.out / "state" / spec.label)
+
+
+def rerun_command(scen: Scenario, stack) -> str:
+    """The ``zenav up`` command that runs this case as the bench ran it: the scenario file it wrote (with
+    the seed), the conditions, robot profile and pose source, and every config item in the bench's order
+    (the case's own, such as the BARN challenge's, then ``--set``, then the controller). Lockstep runs
+    are deterministic, so it reproduces the run (up to its first contact, where the bench stops)."""
+    args = ["zenav", "up", "--scenario", str(Path(scen.path).resolve())]
+    if stack.config:
+        args += ["--config", str(stack.config)]
+    for flag, value in (("--conditions", stack.conditions), ("--robot-profile", stack.robot_profile),
+                        ("--pose", stack.pose)):
+        if value:
+            args += [flag, value]
+    for item in stack.overrides:
+        args += ["--set", item]
+    return shlex.join(args)
 
 
 def _robot_radius(stack, scen: Scenario) -> float:
@@ -455,7 +485,10 @@ def summary_markdown(rows: list[RunMetrics], suite_name: str, opts: SuiteOptions
     failures = [r for r in rows if not r.success]
     if failures:
         lines += ["", "## Failed runs", ""]
-        lines += [f"- {r.scenario} [{r.controller}, seed {r.seed}]: {r.reason}" for r in failures]
+        for r in failures:
+            lines.append(f"- {r.scenario} [{r.controller}, seed {r.seed}]: {r.reason}")
+            if r.command:
+                lines.append(f"  re-run: `{r.command}`")
     return "\n".join(lines) + "\n"
 
 

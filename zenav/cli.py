@@ -15,10 +15,21 @@ SERVICE_NAMES = ("sensor_sim", "motor_bridge", "local_map", "behavior", "planner
 
 
 # --- zenav up ------------------------------------------------------------------------------------------
+def up_options(args: argparse.Namespace, log_dir: Path, ros2_args: list[str] | None = None):
+    """``zenav up``'s flags as the launcher's options."""
+    from zenav.run import StackOptions
+
+    return StackOptions(mode="realtime" if args.realtime else "lockstep", connect=args.connect, port=args.port,
+                        robot=args.robot, config=args.config, overrides=args.set, controller=args.controller,
+                        log_dir=log_dir, conditions=args.conditions,
+                        robot_profile=args.robot_profile, record=Path(args.record) if args.record else None,
+                        record_exclude=tuple(args.record_exclude), ros2_args=ros2_args, pose=args.pose)
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     from navlib import scenario as scenario_mod
     from zenav.plot import plot_run
-    from zenav.run import StackError, StackOptions, run_scenario
+    from zenav.run import StackError, run_scenario
 
     try:
         scen = scenario_mod.load(args.scenario)
@@ -32,11 +43,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         if why:
             print(f"zenav up: {why}", file=sys.stderr)
             return 2
-    opts = StackOptions(mode="realtime" if args.realtime else "lockstep", connect=args.connect, port=args.port,
-                        robot=args.robot, config=args.config, overrides=args.set, controller=args.controller,
-                        log_dir=out / "logs" / scen.name, conditions=args.conditions,
-                        robot_profile=args.robot_profile, record=Path(args.record) if args.record else None,
-                        record_exclude=tuple(args.record_exclude), ros2_args=ros2_args, pose=args.pose)
+    opts = up_options(args, out / "logs" / scen.name, ros2_args)
     from services.runtime import StopFlag
 
     stop = StopFlag()

@@ -84,6 +84,7 @@ class RunMetrics:
     loc_error_median: float = math.nan     # m, the localizer's pose against the truth (with --pose localizer)
     loc_error_p99: float = math.nan        # m
     narrowed_offset_mean: float = math.nan   # m, from the middle of the free width where a corridor narrows
+    command: str = ""                      # the ``zenav up`` command that re-runs it (zenav.bench.rerun_command)
 
     def row(self) -> dict:
         return asdict(self)
