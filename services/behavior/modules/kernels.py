@@ -1,10 +1,11 @@
 """The loops of a behavior cycle, compiled with numba: FSTM's histogram binning (step 1 of
 ``fstm.py``), gap positions (step 3) and path adjustment (step 5) with its final check, GTM's projection
-on the path and blocking check, the front distance, the filter of non-finite points and CFM's wall length.
+on the path and blocking check, the front distance, the filter of non-finite points, and CFM's lateral
+points and wall length.
 
-The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py`` and ``common.py``, whose wrappers
-are the only callers; these are plain loops over the points (no numpy call per step: a bend written
-in numpy is some 50 calls of a microsecond each). Their reference is the same function run by the
+The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py``, ``cfm.py`` and ``common.py``,
+whose wrappers are the only callers; these are plain loops over the points (no numpy call per step: a
+bend written in numpy is some 50 calls of a microsecond each). Their reference is the same function run by the
 Python interpreter: ``kernel.py_func`` (``KERNELS`` lists them; the tests run both on random inputs).
 Each is compiled with ``cache=True`` (machine code kept in ``__pycache__``); :func:`warm_up` runs each
 once on small inputs of the types the cycle uses, so a core pays the compile (or cache load) when it is
