@@ -60,34 +60,34 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     targets. In Fig. 7a this took the mean offset from the middle of what the furniture leaves from
     0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3)."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
-    here = _passage(pts, np.zeros(2), forward, cfg, robot, release)
+    here = _passage(pts, forward, cfg, robot, release)
     f = np.asarray(forward, dtype=np.float64)
     n = float(math.hypot(f[0], f[1]))
     if not ahead or n < 1e-9:
         return here
-    there = _passage(pts, cfg.cfm_lookahead * f / n, forward, cfg, robot, release)
+    q = cfg.cfm_lookahead * f / n
+    there = _passage(pts - q, forward, cfg, robot, release)
     if there is None:
         return here
-    there = CfmResult(left=there.left, right=there.right, centre=there.centre, target=there.centre,
-                      width=there.width)
+    there = CfmResult(left=there.left + q, right=there.right + q, centre=there.centre + q,
+                      target=there.centre + q, width=there.width)
     if here is None:
         return there
     return CfmResult(left=here.left, right=here.right, centre=here.centre,
                      target=(here.target + there.target) / 2.0, width=min(here.width, there.width))
 
 
-def _passage(points: np.ndarray, station: np.ndarray, forward: tuple[float, float] | np.ndarray,
+def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
              cfg: BehaviorConfig, robot: RobotConfig, release: float) -> CfmResult | None:
-    """The narrow passage at ``station`` (P_i, P_j, P_c and P_c moved ``cfm_lookahead`` along it, in the
-    frame of ``points``), or None. The lateral points are those at a bearing of 45 to 135 deg either way
-    from the station and within ``cfm_passage`` of it (``kernels.lateral_nearest``)."""
+    """The narrow passage at the origin of ``points`` (float64; P_i, P_j, P_c and P_c moved
+    ``cfm_lookahead`` along it), or None. The lateral points are those at a bearing of 45 to 135 deg
+    either way and within ``cfm_passage`` (``kernels.lateral_nearest``)."""
     if len(points) == 0:
         return None
-    sx, sy = float(station[0]), float(station[1])
-    i, j, ri, rj = kernels.lateral_nearest(points, sx, sy, LATERAL_MIN, LATERAL_MAX, cfg.cfm_passage)
+    i, j, ri, rj = kernels.lateral_nearest(points, LATERAL_MIN, LATERAL_MAX, cfg.cfm_passage)
     if i < 0 or j < 0 or min(ri, rj) >= cfg.cfm_threshold + release:
         return None
-    pi, pj = points[i], points[j]
+    pi, pj = points[i].copy(), points[j].copy()
     d = pi - pj
     width = float(math.hypot(d[0], d[1]))
     _, minimum = clearances(cfg, robot)
@@ -102,7 +102,7 @@ def _passage(points: np.ndarray, station: np.ndarray, forward: tuple[float, floa
         return None                                  # two compact obstacles: a gap, FSTM's
     centre = (pi + pj) / 2.0
     target = centre + cfg.cfm_lookahead * tangent
-    return CfmResult(left=pi.copy(), right=pj.copy(), centre=centre, target=target, width=width)
+    return CfmResult(left=pi, right=pj, centre=centre, target=target, width=width)
 
 
 def wall_length(points: np.ndarray, anchor: np.ndarray, along: np.ndarray, horizon: float, link: float) -> float:

@@ -451,13 +451,13 @@ def linked_extent(points, ax, ay, ux, uy, horizon, link):
 
 
 @njit(cache=True)
-def lateral_nearest(points, ox, oy, lat_min, lat_max, horizon):
-    """``cfm._passage``'s P_i and P_j: of the points seen from (ox, oy) at a bearing whose magnitude is in
-    [lat_min, lat_max] and within ``horizon``, the nearest on the left (y > 0) and on the right (y < 0)
-    (the first of equals). Returns (i, j, r_i, r_j); -1 where a side has none."""
+def lateral_nearest(points, lat_min, lat_max, horizon):
+    """``cfm._passage``'s P_i and P_j: of the points at a bearing whose magnitude is in [lat_min, lat_max]
+    and within ``horizon`` of the origin, the nearest on the left (y > 0) and on the right (y < 0) (the
+    first of equals). Returns (i, j, r_i, r_j); -1 where a side has none."""
     i, j, ri, rj = -1, -1, np.inf, np.inf
     for k in range(len(points)):
-        x, y = points[k, 0] - ox, points[k, 1] - oy
+        x, y = points[k, 0], points[k, 1]
         r = math.hypot(x, y)
         if r > horizon or y == 0.0:
             continue
@@ -496,5 +496,5 @@ def warm_up() -> None:
     front_distance(finite_rows(xy), 0.25, 0.0, 3.0)
     project_on(finite_rows(xy), 0, 3, 0.5, 0.1)
     linked_extent(finite_rows(xy), 1.0, 0.1, 0.0, 1.0, 1.0, 0.55)
-    lateral_nearest(finite_rows(xy), 0.0, 0.0, 0.78, 2.36, 1.2)
+    lateral_nearest(finite_rows(xy), 0.78, 2.36, 1.2)
     _warm = True
