@@ -3,10 +3,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-# pip as on a fresh machine: PyPI alone, whatever this machine's pip configuration and PIP_* variables say
-# (pip --isolated, no config file). Behind a mirror or offline, keep yours: make test PIP_ISOLATION=
-PIP_ISOLATION ?= PIP_CONFIG_FILE=/dev/null
-PIP := $(PIP_ISOLATION) $(BIN)/python -m pip $(if $(PIP_ISOLATION),--isolated) --disable-pip-version-check
+PIP    := $(BIN)/python -m pip --disable-pip-version-check
 
 .PHONY: demo test bench venv clean
 
