@@ -14,6 +14,15 @@ os.environ["ZENAV_STATE_DIR"] = tempfile.mkdtemp(prefix="zenav-test-state-")
 os.environ["ZENAV_CREDENTIALS_DIR"] = os.environ["ZENAV_STATE_DIR"]
 
 
+def pytest_sessionstart(session):
+    """Compile the services' numba kernels into the disk cache before the first test, in parallel: on a
+    fresh clone the first tests' services would otherwise each compile them (about 30 s of CPU) while a
+    test waits on their start-up deadline."""
+    from zenav.bench import warm_kernels
+
+    warm_kernels()
+
+
 @pytest.fixture(autouse=True)
 def _own_state_dir(tmp_path_factory, monkeypatch):
     """Each test starts with an empty state directory (no e-stop or goal left by another test)."""

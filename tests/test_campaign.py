@@ -119,22 +119,28 @@ def test_compare_puts_campaigns_side_by_side_over_their_common_cases(tmp_path):
 
 
 def test_a_campaign_compiles_the_services_kernels_before_its_first_run():
-    """``warm_kernels`` (run by ``run_suite`` before any run) compiles, in a fresh interpreter, the kernels
-    each service calls first (the simulator's laser, the behavior cycle's, the planner's, the
-    localizer's), so they are in numba's disk cache before the services start."""
+    """``warm_kernels`` (run by ``run_suite`` before any run, and by the test session before any test)
+    compiles the kernels each service calls first (the simulator's laser, the behavior cycle's, the
+    planner's, the localizer's) into numba's disk cache, so a service started after it loads each of
+    them from the cache and compiles none."""
     import subprocess
     import sys
 
-    code = ("from zenav.bench import warm_kernels; warm_kernels()\n"
+    root = Path(__file__).resolve().parents[1]
+    warm = subprocess.run([sys.executable, "-c", "from zenav.bench import warm_kernels; warm_kernels()"],
+                          capture_output=True, text=True, timeout=300, cwd=root)
+    assert warm.returncode == 0, warm.stderr
+    code = ("import importlib\n"
+            "from zenav.bench import KERNEL_MODULES\n"
             "from navlib import raycast as r\n"
             "from services.behavior.modules import kernels as b\n"
             "from services.localizer import kernels as l\n"
             "from services.planner import search as p\n"
+            "for m in KERNEL_MODULES: importlib.import_module(m).warm_up()\n"
             "kernels = [r._cast, r._file_segments, b.histogram_bins, b.gap_positions, b.adjust_path,\n"
             "           l.endpoint_distances, p.landmarks, p.astar, p.smooth]\n"
-            "print([k.__name__ for k in kernels if not k.signatures])\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
-                         cwd=Path(__file__).resolve().parents[1])
+            "print([k.__name__ for k in kernels if k.stats.cache_misses or not k.stats.cache_hits])\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
 

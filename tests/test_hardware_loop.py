@@ -3,8 +3,9 @@
 1. ``services.hokuyo`` on an emulated URG-04LX (a pty, like /dev/ttyACM0) publishes the scan sensor_sim
    publishes for the same pose, and stops the sensor (QT) when it is told to stop.
 2. The full loop: the rig process hosts the default scenario's world, an emulated Pioneer and an emulated
-   URG; hokuyo, motor_bridge (p2os backend), local_map, planner and behavior run as real processes; the
-   emulated URG is the only laser and the Pioneer's wheels are the only motion. The robot must reach the goal.
+   URG; hokuyo, motor_bridge (p2os backend), local_map, planner, behavior and localizer run as real
+   processes; the emulated URG is the only laser, the Pioneer's wheels are the only motion and the
+   localizer's pose the only pose. The robot must reach the goal.
 """
 
 from __future__ import annotations
@@ -66,17 +67,15 @@ def test_hokuyo_service_publishes_sensor_sims_scan_and_stops_the_sensor(router, 
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("pose_source", ["truth", "localizer"])
-def test_full_loop_drives_the_emulated_pioneer_to_the_goal(router, probe, tmp_path, pose_source):
-    """With ``localizer`` the rig publishes no pose: the localizer's, from the URG and the wheels, is all."""
+def test_full_loop_drives_the_emulated_pioneer_to_the_goal(router, probe, tmp_path):
+    """As on a robot: the rig publishes no pose; the localizer's, from the URG and the wheels, is all."""
     sc = scenario_mod.load("default")
     ready_file = tmp_path / "rig.json"
     rig_log = open(tmp_path / "rig.log", "wb")
-    no_truth = ["--set", "sim.pose_source=none"] if pose_source == "localizer" else []
     rig = subprocess.Popen(
         [sys.executable, "-m", "zenav.emulators.rig", "--scenario", "default", "--connect", router.endpoint,
          "--publish", "--urg", f"pty:{tmp_path / 'ttyACM0'}", "--pioneer", f"pty:{tmp_path / 'ttyUSB0'}",
-         "--ready-file", str(ready_file), *no_truth],
+         "--ready-file", str(ready_file), "--set", "sim.pose_source=none"],
         stdout=rig_log, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"})
     procs: list[ServiceProcess] = []
     try:
@@ -93,10 +92,9 @@ def test_full_loop_drives_the_emulated_pioneer_to_the_goal(router, probe, tmp_pa
             ServiceProcess("local_map", router.endpoint, log_dir=tmp_path),
             ServiceProcess("planner", router.endpoint, "--scenario", "default", log_dir=tmp_path),
             ServiceProcess("behavior", router.endpoint, log_dir=tmp_path),
+            ServiceProcess("localizer", router.endpoint, "--scenario", "default", log_dir=tmp_path),
         ]
-        if pose_source == "localizer":
-            procs.append(ServiceProcess("localizer", router.endpoint, "--scenario", "default", log_dir=tmp_path))
-            probe.record(keys.POSE)
+        probe.record(keys.POSE)
         probe.wait_alive(*(p.name for p in procs), timeout=60)
         probe.wait_for(keys.SCAN, timeout=20)
         probe.wait_for(keys.ODOM, timeout=20)
@@ -131,6 +129,5 @@ def test_full_loop_drives_the_emulated_pioneer_to_the_goal(router, probe, tmp_pa
     assert math.hypot(end.x - gx, end.y - gy) <= sc.goal.tolerance + 0.1
     assert max(t.collisions for t in truths) == 0, "the emulated Pioneer stalled against an obstacle"
     assert min(t.clearance for t in truths) > 0.0
-    if pose_source == "localizer":
-        poses = probe.got(keys.POSE)
-        assert poses and all(p.covariance is not None for p in poses)   # only the localizer's
+    poses = probe.got(keys.POSE)
+    assert poses and all(p.covariance is not None for p in poses)       # only the localizer's

@@ -58,22 +58,3 @@ def test_sensor_sim_under_realistic_conditions(router, probe, tmp_path):
         assert poses and all(p.stamp <= last_truth.stamp for p in poses)
         late = max(poses, key=lambda p: p.stamp)
         assert late.stamp < last_truth.stamp
-
-
-@pytest.mark.timeout(240)
-def test_two_lockstep_runs_with_every_error_model_on_are_identical(tmp_path):
-    """The whole stack twice on the same seed under `realistic`: the same trajectory, row for row."""
-    from navlib import scenario as scenario_mod
-    from zenav.run import StackOptions, run_scenario
-    from zenav.testing import free_port
-
-    scen = scenario_mod.load("default")
-    runs = []
-    for k in range(2):
-        opts = StackOptions(mode="lockstep", port=free_port(), conditions="realistic", log_dir=tmp_path / f"run{k}")
-        result = run_scenario(scen, opts)
-        assert result.success, result.reason
-        assert result.lockstep_timeouts == 0      # every step answered: no wall clock in the run
-        runs.append(result.trajectory)
-    assert len(runs[0]) > 50
-    assert runs[0] == runs[1]

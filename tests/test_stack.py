@@ -118,10 +118,13 @@ def test_garbage_on_every_key_leaves_every_service_alive(router, probe, tmp_path
 
 @pytest.fixture(scope="module")
 def default_runs(tmp_path_factory):
+    """The default scenario twice on the same seed, as `make demo` runs it: lockstep, `realistic` (every
+    error model on: drifting odometry, a base and a laser that take time)."""
     scen = scenario_mod.load("default")
     runs = []
     for i in range(2):
-        opts = StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path_factory.mktemp(f"run{i}"))
+        opts = StackOptions(mode="lockstep", port=free_port(), conditions="realistic",
+                            log_dir=tmp_path_factory.mktemp(f"run{i}"))
         runs.append(run_scenario(scen, opts))
     return scen, runs
 
@@ -139,6 +142,7 @@ def test_full_stack_lockstep_reaches_the_goal_without_collision(default_runs):
 def test_two_lockstep_runs_give_the_same_trajectory(default_runs):
     _, (a, b) = default_runs
     assert a.success and b.success
+    assert a.lockstep_timeouts == b.lockstep_timeouts == 0     # every step answered: no wall clock in the run
     ta, tb = np.array(a.trajectory), np.array(b.trajectory)
-    assert ta.shape == tb.shape
+    assert ta.shape == tb.shape and len(ta) > 50
     np.testing.assert_array_equal(ta, tb)

@@ -317,20 +317,37 @@ class Progress:
         self.stream.flush()
 
 
-def warm_kernels() -> None:
+#: modules whose ``warm_up`` compiles the numba kernels a service calls first, slowest first
+KERNEL_MODULES = ("services.planner.search", "services.behavior.modules.kernels", "services.localizer.kernels",
+                  "navlib.raycast")
+
+
+def _warm_module(name: str) -> None:
+    import importlib
+
+    importlib.import_module(name).warm_up()
+
+
+def warm_kernels(jobs: int | None = None) -> None:
     """Compile every numba kernel the services use into numba's disk cache, once, before any run: on a new
     machine (or a new venv) the first processes would otherwise each compile them, in parallel with
     ``--jobs``, and a loaded machine can then miss the launcher's start-up deadline (all services alive
-    within ``run.READY_TIMEOUT``). From the cache this takes about a second."""
-    from navlib import raycast
-    from services.behavior.modules import kernels as behavior_kernels
-    from services.localizer import kernels as localizer_kernels
-    from services.planner import search
+    within ``run.READY_TIMEOUT``). This process compiles the slowest module (the planner's, about 20 s on a
+    2-core VM) while spawned processes compile the others, ``jobs`` modules at a time in all (default: one
+    per core); from the cache it all takes about a second."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
-    behavior_kernels.warm_up()
-    search.warm_up()
-    localizer_kernels.warm_up()
-    raycast.warm_up()
+    first, rest = KERNEL_MODULES[0], KERNEL_MODULES[1:]
+    workers = min(len(rest), (jobs or os.cpu_count() or 1) - 1)
+    if workers < 1:
+        for name in KERNEL_MODULES:
+            _warm_module(name)
+        return
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        others = pool.map(_warm_module, rest)
+        _warm_module(first)
+        list(others)
 
 
 def run_suite(cases: list[Case], opts: SuiteOptions, *, suite_name: str = "bench",

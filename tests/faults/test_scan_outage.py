@@ -13,12 +13,17 @@ from zenav.testing import free_port
 pytestmark = pytest.mark.integration
 
 START, LENGTH = 3.0, 1.0
+#: realtime runs in wall time: the default course's goal brought in past its pillar (5.6 m of path, not
+#: 8.3), which still leaves several seconds of driving after the outage
+NEAR_GOAL = (6.3, 3.0, 0.0)
 
 
 @pytest.mark.timeout(200)
 @pytest.mark.parametrize("name, mode", [("paper_c_crowd", "lockstep"), ("default", "realtime")])
 def test_a_scan_outage_stops_the_base_and_the_run_goes_on(name, mode, tmp_path):
     scen = scenario_mod.load(name)
+    if mode == "realtime":
+        scen = scen.model_copy(update={"goal": scen.goal.model_copy(update={"pose": NEAR_GOAL})})
     opts = StackOptions(mode=mode, port=free_port(), log_dir=tmp_path / "logs", wall_limit=150,
                         overrides=[f"sim.scan_outages=[[{START}, {LENGTH}]]"])
     result = run_scenario(scen, opts)
