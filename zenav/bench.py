@@ -328,26 +328,26 @@ def _warm_module(name: str) -> None:
     importlib.import_module(name).warm_up()
 
 
-def warm_kernels(jobs: int | None = None) -> None:
+def warm_kernels() -> None:
     """Compile every numba kernel the services use into numba's disk cache, once, before any run: on a new
     machine (or a new venv) the first processes would otherwise each compile them, in parallel with
     ``--jobs``, and a loaded machine can then miss the launcher's start-up deadline (all services alive
-    within ``run.READY_TIMEOUT``). This process compiles the slowest module (the planner's, about 20 s on a
-    2-core VM) while spawned processes compile the others, ``jobs`` modules at a time in all (default: one
-    per core); from the cache it all takes about a second."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
+    within ``run.READY_TIMEOUT``). On more than one core this process compiles the slowest module (the
+    planner's, 10-20 s on a 2-core VM) while a child interpreter compiles the others; from the cache it
+    all takes about a second."""
     first, rest = KERNEL_MODULES[0], KERNEL_MODULES[1:]
-    workers = min(len(rest), (jobs or os.cpu_count() or 1) - 1)
-    if workers < 1:
+    if (os.cpu_count() or 1) < 2:
         for name in KERNEL_MODULES:
             _warm_module(name)
         return
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        others = pool.map(_warm_module, rest)
+    code = "".join(f"import {name}; {name}.warm_up()\n" for name in rest)
+    child = subprocess.Popen([sys.executable, "-c", code], stderr=subprocess.PIPE, text=True)
+    try:
         _warm_module(first)
-        list(others)
+    finally:
+        _, err = child.communicate()
+    if child.returncode != 0:
+        raise RuntimeError(f"compiling the kernels of {', '.join(rest)} failed:\n{err[-2000:]}")
 
 
 def run_suite(cases: list[Case], opts: SuiteOptions, *, suite_name: str = "bench",
