@@ -68,46 +68,6 @@ def segment_box(x0: float, y0: float, x1: float, y1: float, thickness: float) ->
     return ((x0 + x1) / 2, (y0 + y1) / 2, length + thickness, thickness, math.atan2(y1 - y0, x1 - x0))
 
 
-def distance_to_boxes(points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """Distance from each point (N x 2) to the nearest of the boxes (M x 5); 0 inside. Returns N."""
-    pts = np.asarray(points, dtype=np.float64)
-    if len(boxes) == 0:
-        return np.full(len(pts), np.inf)
-    b = np.asarray(boxes, dtype=np.float64)
-    d = pts[:, None, :] - b[None, :, :2]
-    c, s = np.cos(b[:, 4]), np.sin(b[:, 4])
-    lx = np.abs(c * d[..., 0] + s * d[..., 1]) - b[:, 2] / 2
-    ly = np.abs(-s * d[..., 0] + c * d[..., 1]) - b[:, 3] / 2
-    outside = np.hypot(np.maximum(lx, 0), np.maximum(ly, 0))
-    return outside.min(axis=1)
-
-
-def distance_to_circles(points: np.ndarray, circles: np.ndarray) -> np.ndarray:
-    pts = np.asarray(points, dtype=np.float64)
-    if len(circles) == 0:
-        return np.full(len(pts), np.inf)
-    c = np.asarray(circles, dtype=np.float64)
-    d = np.hypot(pts[:, None, 0] - c[None, :, 0], pts[:, None, 1] - c[None, :, 1]) - c[None, :, 2]
-    return np.maximum(d, 0).min(axis=1)
-
-
-def distance_to_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Distance from each point (N x 2) to a simple polygon (M x 2 outline); 0 inside. Returns N."""
-    pts = np.asarray(points, dtype=np.float64)
-    a = np.asarray(polygon, dtype=np.float64)
-    b = np.roll(a, -1, axis=0)
-    ab = b - a
-    ap = pts[:, None, :] - a[None, :, :]
-    t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0.0, 1.0)
-    d = np.hypot(*(ap - t[..., None] * ab).transpose(2, 0, 1)).min(axis=1)
-    # Inside by the even-odd rule: count edges crossed by a ray toward +x.
-    y, x = pts[:, None, 1], pts[:, None, 0]
-    crosses = ((a[:, 1] > y) != (b[:, 1] > y)) & (
-        x < a[:, 0] + (y - a[:, 1]) * ab[:, 0] / np.where(ab[:, 1] == 0, 1e-18, ab[:, 1]))
-    inside = crosses.sum(axis=1) % 2 == 1
-    return np.where(inside, 0.0, d)
-
-
 def path_length(xy: np.ndarray) -> float:
     xy = np.asarray(xy, dtype=np.float64)
     return float(np.hypot(*np.diff(xy, axis=0).T).sum()) if len(xy) > 1 else 0.0

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import distance_to_boxes, distance_to_circles
+from .distance import nearest_gaps
 
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 
@@ -102,13 +102,7 @@ def rasterize(boxes: np.ndarray, circles: np.ndarray, bounds: tuple[float, float
     grid = OccupancyGrid(np.zeros((rows, cols), np.int8), resolution, (xmin, ymin, 0.0), source)
     centres = grid.cell_centres()
     slack = resolution / 2.0
-    occupied = np.zeros(len(centres), bool)
-    # Chunked so a big map does not build a (cells x shapes) matrix of gigabytes.
-    chunk = max(1, 2_000_000 // max(1, len(boxes) + len(circles)))
-    for i in range(0, len(centres), chunk):
-        part = centres[i:i + chunk]
-        d = np.minimum(distance_to_boxes(part, boxes), distance_to_circles(part, circles))
-        occupied[i:i + chunk] = d <= slack
+    occupied = nearest_gaps(centres, boxes, circles, slack) <= slack
     if polygons:
         from matplotlib.path import Path as MplPath
 

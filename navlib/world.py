@@ -18,7 +18,8 @@ import math
 import numpy as np
 import pybullet as pb
 
-from navlib.geometry import box_corners, distance_to_boxes, distance_to_circles, distance_to_polygon
+from navlib.distance import distance_to_boxes, distance_to_circles, distance_to_polygon, nearest_gaps
+from navlib.geometry import box_corners
 from navlib.raycast import SegmentCaster
 from navlib.scenario import LaserProfile, Scenario
 
@@ -177,11 +178,13 @@ class World:
         reach (1500 in a BARN world, 3 ms); the exact distance costs about 20 us."""
         xy = np.array([pose[:2]], dtype=np.float64)
         reach = cap + self.robot_radius
-        near = np.hypot(self.boxes[:, 0] - xy[0, 0], self.boxes[:, 1] - xy[0, 1]) - self._box_reach < reach
         if self.footprint is not None:
+            near = np.hypot(self.boxes[:, 0] - xy[0, 0], self.boxes[:, 1] - xy[0, 1]) - self._box_reach < reach
             return min(cap, self._polygon_clearance(pose, self.boxes[near], moving))
-        d = min(float(distance_to_boxes(xy, self.boxes[near])[0]), float(distance_to_circles(xy, self.circles)[0]),
-                min((float(distance_to_polygon(xy, poly)[0]) for poly in self.polygons), default=np.inf))
+        # Shapes beyond ``reach`` are skipped: their distance less the radius is above the cap anyway.
+        d = float(nearest_gaps(xy, self.boxes, self.circles, reach)[0])
+        for poly in self.polygons:
+            d = min(d, float(distance_to_polygon(xy, poly)[0]))
         if moving is not None and len(moving):
             d = min(d, float(distance_to_circles(xy, moving)[0]))
         return min(cap, d - self.robot_radius)

@@ -14,7 +14,7 @@ from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
 from services.runtime import load_config
 from navlib import scenario
-from navlib.geometry import distance_to_boxes, distance_to_circles
+from navlib.distance import distance_to_boxes, distance_to_circles
 from navlib.raycast import box_edges, raycast
 
 CFG = load_config()
