@@ -57,6 +57,7 @@ class SensorSimService:
         node.queryable(keys.SIM_WORLD, None, lambda _req: self.world_msg)
         self.pub_world.put(self.world_msg)
         self.publish_state()
+        self.publish_truth()
         if lockstep:
             node.every(0.05, self.check_lockstep)
             node.every(PAUSED_REPUBLISH, self.republish_while_paused)
@@ -76,6 +77,7 @@ class SensorSimService:
 
     # -- publishing ---------------------------------------------------------------------------------------
     def publish_state(self) -> None:
+        """What the pipeline reads before each scan: the base's state (odometry) and the pose source's."""
         sim, t = self.sim, self.sim.time
         seq = sim.step_count
         v, w = sim.velocity
@@ -89,6 +91,12 @@ class SensorSimService:
         if not poses and sim.step_count == 0 and self.last_pose is not None:
             # Still at the start (held, or the start's own state): again for late joiners, as the rest.
             self.pub_pose.put(self.last_pose)
+
+    def publish_truth(self) -> None:
+        """What only observers read (the launcher, a viewer): the ground truth and the clock."""
+        sim, t = self.sim, self.sim.time
+        seq = sim.step_count
+        v, w = sim.velocity
         mx, my, myaw = sim.pose
         self.pub_truth.put(SimTruth(stamp=t, seq=seq, pose=Pose(x=mx, y=my, yaw=myaw), linear=v, angular=w,
                                     step=seq, in_collision=sim.in_collision, collisions=sim.collisions,
@@ -132,6 +140,7 @@ class SensorSimService:
                 # republish would otherwise hold scan 0 waiting for a pose and stall lockstep.
                 self.publish_state()
                 self.publish_scan()
+                self.publish_truth()
         elif ctl.command == "pause" and self.running:
             self.running = False
             self.node.log.info("paused at t=%.2f", self.sim.time)
@@ -150,7 +159,10 @@ class SensorSimService:
             self.guard_base()
             self.sim.advance(self.period)
             self.publish_state()
-            if self.publish_scan():
+            # The scan before the truth and the clock: the pipeline waits on it, only observers on them.
+            sent = self.publish_scan()
+            self.publish_truth()
+            if sent:
                 return
             # No scan to answer (an outage): the world goes on, the base on its own watchdog.
 
@@ -165,6 +177,7 @@ class SensorSimService:
     def republish_while_paused(self) -> None:
         if not self.running:
             self.publish_state()
+            self.publish_truth()
             self.pub_world.put(self.world_msg)
 
     def tick_realtime(self) -> None:
@@ -174,6 +187,7 @@ class SensorSimService:
         if self.sim.time + 1e-9 >= self.next_scan_time:
             self.next_scan_time += self.period
             self.publish_scan()
+        self.publish_truth()
 
 
 def main(argv: list[str] | None = None) -> int:
