@@ -1,7 +1,9 @@
-"""A robot's footprint against points: inside tests, sweeps and arc rollouts (pure numpy).
+"""A robot's footprint against points: inside tests, sweeps and arc rollouts.
 
 Shared by the motor bridge's collision monitor (on the raw scan) and behavior's turn check (on the local
-map): one implementation of "would the polygon touch these points".
+map): one implementation of "would the polygon touch these points". The inside test and the rollout run
+on every command, so they are numba kernels (``.py_func`` is the same code uncompiled; the tests hold
+the two to each other and the rollout to its pose-by-pose definition).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 ROLLOUT_STEP = 0.05   # s between the poses checked along the commanded arc (2.5 cm at 0.5 m/s)
 
@@ -37,28 +40,29 @@ def swept(footprint: np.ndarray, distance: float) -> np.ndarray:
     return convex_hull(np.vstack([footprint, footprint + (distance, 0.0)]))
 
 
-def points_inside(polygon: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Boolean mask of the points (N x 2) inside the polygon (M x 2), by ray casting; vectorised."""
-    if len(pts) == 0:
-        return np.zeros(0, dtype=bool)
-    x, y = pts[:, 0:1], pts[:, 1:2]
-    ax, ay = polygon[:, 0], polygon[:, 1]
-    bx, by = np.roll(ax, -1), np.roll(ay, -1)
-    crosses = (ay > y) != (by > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xint = ax + (y - ay) * (bx - ax) / (by - ay)
-    return np.count_nonzero(crosses & (x < xint), axis=1) % 2 == 1
+@njit(cache=True, inline="always")
+def _inside(polygon, x, y):
+    """Even-odd ray casting toward +x: is (x, y) inside the polygon (M x 2)?"""
+    m = len(polygon)
+    inside = False
+    for i in range(m):
+        ax, ay = polygon[i, 0], polygon[i, 1]
+        bx, by = polygon[(i + 1) % m, 0], polygon[(i + 1) % m, 1]
+        if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return inside
 
 
-def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angular: float, horizon: float,
-                   min_points: int) -> float | None:
-    """First time (s) at which the footprint, driven at (linear, angular) from the origin, contains at
-    least ``min_points`` of ``pts``; None if not within ``horizon``. The poses every ``ROLLOUT_STEP`` along
-    the arc are checked in one vectorised pass (it runs on every command, on the scan-to-motor path)."""
-    if len(pts) < min_points:
-        return None
-    steps = int(math.ceil(horizon / ROLLOUT_STEP))
-    poses = []
+@njit(cache=True)
+def _points_inside(polygon, pts):
+    out = np.zeros(len(pts), dtype=np.bool_)
+    for j in range(len(pts)):
+        out[j] = _inside(polygon, pts[j, 0], pts[j, 1])
+    return out
+
+
+@njit(cache=True)
+def _collision_time(footprint, pts, linear, angular, steps, reach2, min_points):
     for k in range(steps + 1):
         t = k * ROLLOUT_STEP
         th = angular * t
@@ -66,20 +70,49 @@ def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angula
             x, y = linear / angular * math.sin(th), linear / angular * (1.0 - math.cos(th))
         else:
             x, y = linear * t, 0.0
-        poses.append((t, x, y, math.cos(th), math.sin(th)))
-    t, x, y, c, s = (np.array(col)[:, None] for col in zip(*poses))
-    # Rows: times, columns: points. Only a point within the footprint's circumscribed circle of a pose can
-    # be inside the footprint there: the polygon test runs on those alone.
-    dx, dy = pts[None, :, 0] - x, pts[None, :, 1] - y
-    reach2 = float(np.max(np.einsum("ij,ij->i", footprint, footprint))) * (1.0 + 1e-9)
-    rows, cols = np.nonzero(dx * dx + dy * dy <= reach2)
-    if len(rows) < min_points:
+        c, s = math.cos(th), math.sin(th)
+        hits = 0
+        for j in range(len(pts)):
+            dx, dy = pts[j, 0] - x, pts[j, 1] - y
+            # Only a point within the footprint's circumscribed circle can be inside it.
+            if dx * dx + dy * dy <= reach2 and _inside(footprint, c * dx + s * dy, -s * dx + c * dy):
+                hits += 1
+        if hits >= min_points:
+            return t
+    return -1.0
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def points_inside(polygon: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Boolean mask of the points (N x 2) inside the polygon (M x 2), by ray casting."""
+    if len(pts) == 0:
+        return np.zeros(0, dtype=bool)
+    return _points_inside(_f64(polygon), _f64(pts))
+
+
+def collision_time(footprint: np.ndarray, pts: np.ndarray, linear: float, angular: float, horizon: float,
+                   min_points: int) -> float | None:
+    """First time (s) at which the footprint, driven at (linear, angular) from the origin, contains at
+    least ``min_points`` of ``pts``; None if not within ``horizon``. The poses every ``ROLLOUT_STEP`` along
+    the arc are checked in turn, the first that holds enough points ends it (it runs on every command,
+    on the scan-to-motor path)."""
+    if len(pts) < min_points:
         return None
-    cr, sr, dxr, dyr = c[rows, 0], s[rows, 0], dx[rows, cols], dy[rows, cols]
-    local = np.column_stack([cr * dxr + sr * dyr, -sr * dxr + cr * dyr])
-    hits = np.bincount(rows[points_inside(footprint, local)], minlength=len(poses)) >= min_points
-    first = int(np.argmax(hits))
-    return float(t[first, 0]) if hits[first] else None
+    fp = _f64(footprint)
+    reach2 = float(np.max(np.einsum("ij,ij->i", fp, fp))) * (1.0 + 1e-9)
+    t = _collision_time(fp, _f64(pts), float(linear), float(angular), int(math.ceil(horizon / ROLLOUT_STEP)),
+                        reach2, int(min_points))
+    return None if t < 0.0 else float(t)
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) both kernels with the types the monitor and behavior pass."""
+    square = np.array([[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]])
+    collision_time(square, np.array([[0.5, 0.0]]), 0.3, 0.1, 1.0, 1)
+    points_inside(square, np.zeros((1, 2)))
 
 
 def grown(footprint: np.ndarray, margin: float) -> np.ndarray:

@@ -30,6 +30,19 @@ def test_points_inside_a_square():
     assert mask.tolist() == [True, True, False, False]
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), min_size=1, max_size=60),
+       st.floats(-0.6, 0.6), st.one_of(st.just(0.0), st.floats(-1.5, 1.5)), st.integers(1, 3))
+def test_the_footprint_kernels_answer_as_their_code_run_uncompiled(points, v, w, n):
+    from navlib import footprint
+
+    fp = np.asarray(CFG.robot.footprint_polygon(), float)
+    pts = np.array(points, float).reshape(-1, 2)
+    assert np.array_equal(footprint._points_inside(fp, pts), footprint._points_inside.py_func(fp, pts))
+    args = (fp, pts, v, w, 30, 0.5, n)
+    assert footprint._collision_time(*args) == footprint._collision_time.py_func(*args)
+
+
 def _hits_at(fp, pts, v, w, t):
     """Scan points inside the footprint driven along the arc (v, w) for t seconds: the definition, one pose."""
     th = w * t

@@ -16,7 +16,7 @@ works (nav2_collision_monitor README: stop, slowdown and approach models, most a
   fixed horizon is the longer at every speed they reach, so nothing changes for them.
 - a scan older than ``scan_timeout`` (or none yet) is no evidence of free space: stop.
 
-Pure: numpy, no zenoh, no clock (``now`` is the caller's receive clock). Points are in the base frame:
+Pure: numpy and the footprint's numba kernels, no zenoh, no clock (``now`` is the caller's receive clock). Points are in the base frame:
 each scan's returns are placed by the scan's own ``sensor_pose`` (the laser's mount).
 """
 
@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navlib import footprint
 from navlib.footprint import collision_time, points_inside, swept
 from services.runtime.config import CollisionMonitorConfig, RobotConfig
 
@@ -66,6 +67,7 @@ class CollisionMonitor:
         self.scan_at: float | None = None
         self.actions: Counter[str] = Counter()
         self.last = Action(0.0, 0.0, "none", 1.0)
+        footprint.warm_up()        # compile (or load) the kernels now, not on the first command
 
     def scan(self, now: float, pts: np.ndarray) -> None:
         """A new scan (points in the base frame) received at ``now``. Far points are never relevant."""

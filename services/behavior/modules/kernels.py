@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
+from navlib import footprint
+
 EPS = 1e-6
 SLACK = 0.002
 
@@ -485,6 +487,7 @@ def warm_up() -> None:
     global _warm
     if _warm:
         return
+    footprint.warm_up()            # the footprint's inside test and rollout, which the cycle's checks call
     xy = np.array([[1.0, 0.1], [1.2, -0.3], [0.8, 0.5], [1.5, 0.0]])
     x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     r = np.hypot(x, y)
