@@ -174,8 +174,9 @@ class World:
         """Distance from the robot's edge to the nearest obstacle's true shape (static, and the moving
         circles given), capped at ``cap``; negative when they overlap.
 
-        Measured in numpy rather than by Bullet: a Bullet query out to 1 m returns every triangle in
-        reach (1500 in a BARN world, 3 ms); the exact distance costs about 20 us."""
+        Measured from the shapes rather than by Bullet: a Bullet query out to 1 m returns every triangle in
+        reach (1500 in a BARN world, 3 ms); for a circular robot the exact distance is one compiled pass
+        over the shapes (``navlib.distance``, about 20 us on an MRPB map's 3000 boxes)."""
         xy = np.array([pose[:2]], dtype=np.float64)
         reach = cap + self.robot_radius
         if self.footprint is not None:
