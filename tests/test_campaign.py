@@ -158,6 +158,24 @@ def test_a_run_stopped_at_its_first_contact_says_so(tmp_path):
     assert "the run ended at the first contact" in rows[0].reason and "interrupted" not in rows[0].reason
 
 
+@pytest.mark.integration
+def test_a_timeout_ends_at_the_time_limit_not_where_the_launcher_noticed_it(tmp_path):
+    """A goal too far for the limit: the run's last row is the last step within the limit, whatever the
+    launcher's polling saw after it, so a timed-out lockstep run repeats row for row."""
+    from navlib import scenario as scenario_mod
+    from zenav.run import StackOptions, run_scenario
+    from zenav.testing import free_port
+
+    scen = scenario_mod.load("paper_a_corridor")
+    scen = scen.model_copy(update={"time_limit": 3.0})
+    result = run_scenario(scen, StackOptions(mode="lockstep", port=free_port(), log_dir=tmp_path / "logs"))
+    assert result.timeout and not result.success, result.reason
+    t = [row[0] for row in result.trajectory]
+    # Rows every laser period (0.1 s) from the start: the last within the limit, none after it.
+    assert t[-1] - t[0] <= 3.0 + 1e-9
+    assert t[-1] - t[0] > 3.0 - 0.1 - 1e-9
+
+
 @pytest.mark.parametrize("conditions, profile, pose", [("realistic", None, None), ("ideal", "jackal", "odom")])
 def test_the_rerun_command_gives_zenav_up_the_runs_own_configuration(tmp_path, conditions, profile, pose):
     """Each row carries the ``zenav up`` command that repeats it: the scenario file the bench wrote, and

@@ -353,6 +353,9 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
             if truth is not None and truth.stamp - t_sim0 > scenario.time_limit:
                 result.timeout = True
                 result.reason = f"time limit of {scenario.time_limit:.0f}s reached"
+                # The run ends at the limit, not at whichever step was polled after it (lockstep runs
+                # then compare row for row).
+                end_stamp[0] = t_sim0 + scenario.time_limit
                 return True
             if opts.mode == "lockstep" and truth is not None and truth.step == 0 and \
                     time.monotonic() - last_goal_put[0] > 1.0:
