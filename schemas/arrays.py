@@ -54,13 +54,22 @@ class Array:
                              f"{count * self.dtype.itemsize}")
         return np.frombuffer(data, dtype=self.dtype).reshape(shape)
 
+    def _cast(self, value: Any) -> np.ndarray:
+        """``value`` as this dtype; a value the dtype cannot hold (1e300 as float32 would become inf, which
+        a scan reads as "no return") is refused, not rounded to something it does not mean."""
+        try:
+            with np.errstate(over="raise", invalid="raise"):
+                return np.ascontiguousarray(value, dtype=self.dtype)
+        except (FloatingPointError, OverflowError) as exc:
+            raise ValueError(f"array value out of range for {self.dtype.str} ({exc})") from None
+
     def validate(self, value: Any) -> np.ndarray:
         if isinstance(value, dict):
             return self._check(self._from_wire(value))
         if isinstance(value, np.ndarray):
-            return self._check(np.ascontiguousarray(value, dtype=self.dtype))
+            return self._check(self._cast(value))
         if isinstance(value, (list, tuple)):
-            arr = np.asarray(value, dtype=self.dtype)
+            arr = self._cast(value)
             if arr.size == 0:
                 arr = arr.reshape([0 if s is None else s for s in self.shape])
             return self._check(arr)

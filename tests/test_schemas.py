@@ -120,6 +120,17 @@ def test_scan_ranges_may_hold_nan_and_inf():
     assert np.isnan(LaserScan.decode(SAMPLES[0].encode()).ranges[1])
 
 
+def test_a_range_float32_cannot_hold_is_refused_not_turned_into_no_return():
+    d = msgpack.unpackb(SAMPLES[0].encode(), raw=False)
+    d["ranges"] = [1.0, 1e300, 2.0, 0.5]              # finite, but inf once cast to float32
+    with pytest.raises(MessageError, match="out of range"):
+        LaserScan.decode(msgpack.packb(d, use_bin_type=True))
+    d["ranges"] = [1.0, float("inf"), 2.0, 0.5]       # no return stays no return
+    assert np.isinf(LaserScan.decode(msgpack.packb(d, use_bin_type=True)).ranges[1])
+    with pytest.raises(ValueError, match="out of range"):
+        LaserScan(**{**SAMPLES[0].model_dump(), "ranges": np.array([1.0, 1e300, 2.0, 0.5])})
+
+
 def test_mismatched_intensities_rejected():
     d = msgpack.unpackb(SAMPLES[0].encode(), raw=False)
     d["intensities"] = {"dtype": "<f4", "shape": [2], "data": b"\0" * 8}
