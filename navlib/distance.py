@@ -2,9 +2,9 @@
 
 The simulator asks for its clearance at every physics substep (five per laser period), on maps of
 thousands of boxes (an MRPB map's occupied runs); numpy spent 0.1-0.3 ms a call building the
-(points x shapes) arrays, the kernel walks the shapes once and skips every box whose bounding circle
-lies beyond ``limit`` (by a bound that takes no square root) before any trigonometry. ``_nearest_gaps.py_func`` is the same code run
-uncompiled (the tests hold the two to each other).
+(points x shapes) arrays. The kernel walks the shapes once and skips every box that lies beyond
+``limit`` (by a bound that takes no square root) before any trigonometry. ``_nearest_gaps.py_func`` is
+the same code run uncompiled (the tests hold the two to each other).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from .footprint import points_inside
 
 _NO_BOXES = np.zeros((0, 5))
 _NO_CIRCLES = np.zeros((0, 3))
@@ -79,12 +81,7 @@ def distance_to_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     ap = pts[:, None, :] - a[None, :, :]
     t = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0.0, 1.0)
     d = np.hypot(*(ap - t[..., None] * ab).transpose(2, 0, 1)).min(axis=1)
-    # Inside by the even-odd rule: count edges crossed by a ray toward +x.
-    y, x = pts[:, None, 1], pts[:, None, 0]
-    crosses = ((a[:, 1] > y) != (b[:, 1] > y)) & (
-        x < a[:, 0] + (y - a[:, 1]) * ab[:, 0] / np.where(ab[:, 1] == 0, 1e-18, ab[:, 1]))
-    inside = crosses.sum(axis=1) % 2 == 1
-    return np.where(inside, 0.0, d)
+    return np.where(points_inside(a, pts), 0.0, d)        # the footprint's even-odd test, the one we have
 
 
 def warm_up() -> None:

@@ -16,8 +16,9 @@ works (nav2_collision_monitor README: stop, slowdown and approach models, most a
   fixed horizon is the longer at every speed they reach, so nothing changes for them.
 - a scan older than ``scan_timeout`` (or none yet) is no evidence of free space: stop.
 
-Pure: numpy and the footprint's numba kernels, no zenoh, no clock (``now`` is the caller's receive clock). Points are in the base frame:
-each scan's returns are placed by the scan's own ``sensor_pose`` (the laser's mount).
+Pure: numpy and the footprint's numba kernels, no zenoh, no clock (``now`` is the caller's receive
+clock). Points are in the base frame: each scan's returns are placed by the scan's own ``sensor_pose``
+(the laser's mount).
 """
 
 from __future__ import annotations
