@@ -14,13 +14,14 @@ os.environ["ZENAV_STATE_DIR"] = tempfile.mkdtemp(prefix="zenav-test-state-")
 os.environ["ZENAV_CREDENTIALS_DIR"] = os.environ["ZENAV_STATE_DIR"]
 
 
-def pytest_sessionstart(session):
-    """Compile the services' numba kernels into the disk cache before the first test, in parallel: on a
-    fresh clone the first tests' services would otherwise each compile them (about 30 s of CPU) while a
-    test waits on their start-up deadline."""
-    from zenav.bench import warm_kernels
+def pytest_collection_finish(session):
+    """Compile the services' numba kernels into the disk cache before the first test that starts service
+    processes: on a fresh clone their first processes would otherwise each compile them (about 30 s of
+    CPU) while a test waits on their start-up deadline. A run of unit tests alone skips it."""
+    if any(item.get_closest_marker("integration") for item in session.items):
+        from zenav.bench import warm_kernels
 
-    warm_kernels()
+        warm_kernels()
 
 
 @pytest.fixture(autouse=True)
