@@ -4,8 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from services.local_map import LocalMapCore
+from services.local_map import LocalMapCore, kernels
 from services.runtime import load_config
 
 CFG = load_config()
@@ -187,3 +189,61 @@ def test_bad_input_is_an_error():
         m.process(0.0, (0.0, 0.0, 0.0), np.ones(3), np.ones(4), RMIN, RMAX)
     with pytest.raises(ValueError):
         m.process(float("nan"), (0.0, 0.0, 0.0), np.ones(3), np.ones(3), RMIN, RMAX)
+
+
+FULL = np.arange(360) * 2 * math.pi / 360 - math.pi                   # a 360 deg laser, beams from -pi
+
+
+def test_a_full_circle_laser_clears_across_the_seam_at_minus_pi():
+    """A point seen by the last beam (179 deg) lies, once the robot turns 0.8 deg right, at 179.8 deg: past
+    the last beam by more than half a spacing, nearest the first beam (-180 deg). The nearest-beam search
+    must take bearings round the circle, or the point counts as out of view and is never cleared."""
+    m = core()
+    b = math.radians(179.0)
+    m.process(0.0, (0.0, 0.0, 0.0), scan_of_point(FULL, 2.0 * math.cos(b), 2.0 * math.sin(b)), FULL, RMIN, RMAX)
+    assert len(m.points()) == 1
+    m.process(0.1, (0.0, 0.0, -math.radians(0.8)), np.full(len(FULL), np.inf), FULL, RMIN, RMAX)
+    assert len(m.points()) == 0
+
+
+def test_irregular_beams_clear_by_the_nearest_beam_only():
+    """Beams not evenly spaced: a point is judged by the beam nearest its bearing, and one outside the
+    field of view (beyond half the end spacing) is kept."""
+    angles = np.array([-1.0, -0.5, -0.45, 0.0, 0.8])
+    m = core()
+    ranges = np.array([np.inf, np.inf, np.inf, 1.0, 1.0])
+    m.process(0.0, (0.0, 0.0, 0.0), ranges, angles, RMIN, RMAX)
+    assert len(m.points()) == 2
+    # turned left by 0.7 rad: the first point (was at bearing 0) is now at -0.7, nearest beam -0.5; the second
+    # (was 0.8) is at 0.1, nearest beam 0.0. Beam -0.5 sees free space, beam 0.0 returns short (0.5 m).
+    m.process(0.1, (0.0, 0.0, 0.7), np.array([np.inf, np.inf, 0.5, 0.5, np.inf]), angles, RMIN, RMAX)
+    assert near(m.points(), (math.cos(0.1), math.sin(0.1))) == 1          # occluded by beam 0.0: kept
+    assert near(m.points(), (math.cos(-0.7), math.sin(-0.7))) == 0        # seen through by beam -0.5
+    # turned right by 2 rad: the remembered point is at bearing 2.1, beyond 0.8 + 0.4: out of view, kept
+    m.process(0.2, (0.0, 0.0, -1.3), np.full(5, np.inf), angles, RMIN, RMAX)
+    assert near(m.points(), (math.cos(2.1), math.sin(2.1))) == 1
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.sampled_from(["paper", "urg", "full", "irregular", "one"]), st.integers(0, 2**32 - 1),
+       st.booleans())
+def test_the_compiled_cycle_is_its_uncompiled_self(laser, seed, clear_on_max):
+    """The numba kernel against the same code run as Python, over a few cycles of random scans and moves."""
+    rng = np.random.default_rng(seed)
+    angles = {"paper": PAPER, "urg": URG, "full": FULL, "one": np.array([0.3]),
+              "irregular": np.sort(rng.uniform(-2.0, 2.0, 40))}[laser]
+    state = [(np.empty((0, 2)), np.empty(0, np.int64), np.empty(0)) for _ in range(2)]
+    x = y = yaw = stamp = 0.0
+    for _ in range(4):
+        stamp += rng.uniform(0.0, 2.0)
+        x, y, yaw = x + rng.normal(0, 0.1), y + rng.normal(0, 0.1), yaw + rng.normal(0, 0.3)
+        ranges = rng.uniform(0.0, 6.5, len(angles))
+        ranges[rng.uniform(size=len(angles)) < 0.1] = rng.choice([np.nan, np.inf, -np.inf, RMAX])
+        out = []
+        for k, fn in enumerate((kernels.cycle, kernels.cycle.py_func)):
+            res = fn(*state[k], stamp, x, y, yaw, 0.1, 0.0, 0.05, ranges, angles, RMIN, RMAX, 3.0, 0.1,
+                     clear_on_max, 0.05, 3.0)
+            state[k] = res[:3]
+            out.append(res)
+        for a, b in zip(*out):
+            assert np.array_equal(a, b)

@@ -319,7 +319,7 @@ class Progress:
 
 #: modules whose ``warm_up`` compiles the numba kernels a service calls first, slowest first
 KERNEL_MODULES = ("services.planner.search", "services.behavior.modules.kernels", "services.localizer.kernels",
-                  "navlib.raycast", "navlib.distance", "navlib.footprint")
+                  "services.local_map.kernels", "navlib.raycast", "navlib.distance", "navlib.footprint")
 
 
 def _warm_module(name: str) -> None:

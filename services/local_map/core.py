@@ -31,8 +31,7 @@ import numpy as np
 
 from services.runtime.config import LocalMapConfig, RobotConfig
 
-_TWO_PI = 2.0 * math.pi
-_KEY_OFFSET = 1 << 31          # cell indices are shifted by this so both halves of the key are positive
+from .kernels import cycle, warm_up
 
 
 class LocalMapCore:
@@ -41,6 +40,7 @@ class LocalMapCore:
     def __init__(self, cfg: LocalMapConfig, robot: RobotConfig):
         self.cfg = cfg
         self.robot = robot
+        warm_up()                  # compiled (or loaded from numba's cache) now, not on the first scan
         self.reset()
 
     def reset(self) -> None:
@@ -63,8 +63,8 @@ class LocalMapCore:
         ``cfg.memory``, renew with the valid scan points, crop to the window.
 
         ``ranges[i]`` is the return at bearing ``angles[i]`` (radians, laser frame, increasing)."""
-        ranges = np.asarray(ranges, dtype=np.float64)
-        angles = np.asarray(angles, dtype=np.float64)
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64)
+        angles = np.ascontiguousarray(angles, dtype=np.float64)
         if ranges.shape != angles.shape or ranges.ndim != 1:
             raise ValueError(f"local map: ranges {ranges.shape} and angles {angles.shape} must be equal 1-D")
         if not (math.isfinite(stamp) and all(math.isfinite(v) for v in odom_pose)):
@@ -75,51 +75,13 @@ class LocalMapCore:
         self._pose = (float(odom_pose[0]), float(odom_pose[1]), float(odom_pose[2]))
 
         x, y, yaw = self._pose
-        cy, sy = math.cos(yaw), math.sin(yaw)
         lx, ly, lyaw = (float(v) for v in sensor_pose)
-        # laser frame -> odom frame: base = sensor_pose o laser, odom = odom_pose o base
-        gyaw = yaw + lyaw
-        gx, gy = x + cy * lx - sy * ly, y + sy * lx + cy * ly
-        cg, sg = math.cos(gyaw), math.sin(gyaw)
-
-        # 1-3: stored points, seen from the laser at its new pose; clear the seen-through, fade the old.
-        old = self._odom_xy
-        keep = (self._stamp - self._seen) <= self.cfg.memory
-        self.faded_last = int(len(keep) - np.count_nonzero(keep))
-        if len(old) and len(ranges):
-            dx, dy = old[:, 0] - gx, old[:, 1] - gy
-            px, py = cg * dx + sg * dy, -sg * dx + cg * dy          # laser frame
-            r = np.hypot(px, py)
-            beam = self._beam_index(np.arctan2(py, px), angles)
-            in_view = beam >= 0
-            free = self._free_distance(ranges, range_min, range_max)
-            through = np.zeros(len(old), bool)
-            through[in_view] = (r[in_view] >= range_min) & \
-                (r[in_view] + self.cfg.clear_margin < free[beam[in_view]])
-            self.cleared_last = int(np.count_nonzero(through & keep))
-            keep &= ~through
-        else:
-            self.cleared_last = 0
-
-        # 4: renew with the valid returns of this scan (new points first, so they win their cell)
-        valid = np.isfinite(ranges) & (ranges >= range_min) & (ranges < range_max)
-        rv, av = ranges[valid], angles[valid]
-        new = np.column_stack((gx + rv * np.cos(av + gyaw), gy + rv * np.sin(av + gyaw)))
-        xy = np.concatenate((new, old[keep]))
-        seen = np.concatenate((np.full(len(new), self._stamp), self._seen[keep]))
-        keys = np.concatenate((self._cell_keys(new), self._keys[keep]))
-        if len(new):
-            _, first = np.unique(keys, return_index=True)
-            xy, seen, keys = xy[first], seen[first], keys[first]
-
-        # 5: window around the robot, in the base frame
-        dx, dy = xy[:, 0] - x, xy[:, 1] - y
-        bx, by = cy * dx + sy * dy, -sy * dx + cy * dy
-        half = self.cfg.size / 2.0
-        inside = (np.abs(bx) <= half) & (np.abs(by) <= half)
-        self._odom_xy, self._seen, self._keys = xy[inside], seen[inside], keys[inside]
-        self._base = np.column_stack((bx[inside], by[inside])).astype(np.float32)
-        self._ages = (self._stamp - self._seen).astype(np.float32)
+        c = self.cfg
+        (self._odom_xy, self._keys, self._seen, self._base, self._ages, self.cleared_last,
+         self.faded_last) = cycle(self._odom_xy, self._keys, self._seen, self._stamp, x, y, yaw, lx, ly, lyaw,
+                                  ranges, angles, float(range_min), float(range_max), float(c.memory),
+                                  float(c.clear_margin), bool(c.clear_on_max_range), float(c.resolution),
+                                  c.size / 2.0)
 
     # --- outputs ---------------------------------------------------------------------------------------
     def points(self) -> np.ndarray:
@@ -141,45 +103,3 @@ class LocalMapCore:
 
     def __len__(self) -> int:
         return len(self._base)
-
-    # --- helpers ---------------------------------------------------------------------------------------
-    def _cell_keys(self, xy: np.ndarray) -> np.ndarray:
-        cells = np.floor(xy / self.cfg.resolution).astype(np.int64) + _KEY_OFFSET
-        return (cells[:, 0] << 32) | cells[:, 1]
-
-    @staticmethod
-    def _beam_index(bearing: np.ndarray, angles: np.ndarray) -> np.ndarray:
-        """Index of the beam nearest to each bearing, or -1 outside the scan's field of view (half a
-        beam spacing of slack at both ends)."""
-        n = len(angles)
-        if n == 1:
-            return np.where(np.abs(np.arctan2(np.sin(bearing - angles[0]), np.cos(bearing - angles[0])))
-                            < 1e-3, 0, -1)
-        a0 = angles[0]
-        step = (angles[-1] - a0) / (n - 1)
-        uniform = step > 0 and np.abs(np.diff(angles) - step).max() <= 1e-6 * max(1.0, abs(step)) + 1e-9
-        if uniform:
-            rel = np.mod(bearing - a0 + step / 2.0, _TWO_PI) - step / 2.0
-            idx = np.rint(rel / step).astype(np.int64)
-            full_circle = step * n >= _TWO_PI - 1e-9
-            if full_circle:
-                return np.mod(idx, n)
-            return np.where((idx >= 0) & (idx < n), idx, -1)
-        # irregular beams: nearest by search, with half the end spacing of slack at both ends
-        lo = a0 - (angles[1] - a0) / 2.0
-        hi = angles[-1] + (angles[-1] - angles[-2]) / 2.0
-        rel = np.mod(bearing - lo, _TWO_PI) + lo                 # bearing in [lo, lo + 2 pi)
-        j = np.clip(np.searchsorted(angles, rel), 1, n - 1)
-        nearest = np.where(rel - angles[j - 1] < angles[j] - rel, j - 1, j)
-        return np.where(rel <= hi, nearest, -1)
-
-    def _free_distance(self, ranges: np.ndarray, range_min: float, range_max: float) -> np.ndarray:
-        """How far each beam proves the space free: its return; ``range_max`` for a beam that returned
-        nothing in range (inf or >= range_max); 0 (proves nothing) for NaN, -inf or short readings,
-        which are dropouts, not free space."""
-        free = np.where(np.isfinite(ranges) & (ranges >= range_min), np.minimum(ranges, range_max), 0.0)
-        if self.cfg.clear_on_max_range:
-            free = np.where(np.isposinf(ranges), range_max, free)
-        else:
-            free = np.where(ranges >= range_max, 0.0, free)
-        return free
