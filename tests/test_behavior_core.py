@@ -321,6 +321,24 @@ def test_selector_enters_cfm_from_fstm_in_a_narrow_passage():
 
 
 # --- the selector: GTM, FSTM, PRM, WM -----------------------------------------------------------------
+def test_no_arrival_is_declared_while_localization_is_lost():
+    """At the goal by the pose, with the localizer lost: a stop and WAITING, not SUCCEEDED; the goal is kept
+    and declared reached once the localizer is back, or driven to if the recovered pose is elsewhere. An
+    arrival declared before the loss stands."""
+    core = BehaviorCore(CFG)
+    core.set_goal((0.2, 0.1, 0.0), 0.3, "near")
+    core.localization_lost = True
+    d = core.step(0.1, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL)
+    assert (d.nav_state, d.linear, d.angular) == (NavState.WAITING, 0.0, 0.0) and "not confirmed" in d.reason
+    core.localization_lost = False
+    d = core.step(0.2, (-3.0, 0.0, 0.0), np.empty((0, 2)), CELL)          # back: the pose was 3 m off
+    assert d.nav_state == NavState.ACTIVE and d.module == Module.GTM and d.linear > 0
+    d = core.step(0.3, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL)
+    assert d.nav_state == NavState.SUCCEEDED
+    core.localization_lost = True
+    assert core.step(0.4, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL).nav_state == NavState.SUCCEEDED
+
+
 def test_no_goal_is_idle_and_goal_reached_is_succeeded_until_a_new_goal():
     core = BehaviorCore(CFG)
     d = core.step(0.0, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL)

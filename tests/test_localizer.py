@@ -371,8 +371,8 @@ def test_the_service_takes_zenav_pose_and_publishes_pose_map_odom_and_status(rou
 
 
 @pytest.mark.integration
-def test_a_lost_localizer_is_reported_in_nav_status(router, probe, tmp_path):
-    from schemas import Goal, LocalizerStatus, NavStatus, Pose, keys
+def test_a_lost_localizer_is_reported_in_nav_status_and_holds_the_arrival(router, probe, tmp_path):
+    from schemas import Goal, LocalGrid, LocalizerStatus, NavState, NavStatus, Pose, Pose2D, keys
     from zenav.testing import ServiceProcess
 
     probe.record(keys.NAV_STATUS, NavStatus)
@@ -386,7 +386,18 @@ def test_a_lost_localizer_is_reported_in_nav_status(router, probe, tmp_path):
                                                          std_xy=0.9, message="spread 0.90 m"))
         lost = probe.wait_for(keys.NAV_STATUS, lambda s: s.localization == LocalizerState.LOST, timeout=10)
         assert lost.message.startswith("localization lost (spread 0.90 m)") and lost.goal_id == "g1"
+
+        def at_goal(stamp):                 # the pose at the goal and an empty local map at that stamp
+            probe.put(keys.POSE, Pose2D(stamp=stamp, pose=Pose(x=3.0, y=0.0)))
+            probe.put(keys.LOCAL_MAP, LocalGrid(stamp=stamp, seq=int(stamp * 10), origin=Pose(), resolution=0.05,
+                                                size=6.0, points=np.empty((0, 2), np.float32), scan_seq=-1))
+
+        at_goal(1.15)                       # lost: no arrival declared
+        held = probe.wait_for(keys.NAV_STATUS, lambda s: "not confirmed" in s.message, timeout=10)
+        assert held.state == NavState.WAITING and held.message.startswith("localization lost")
         probe.put(keys.LOCALIZER_STATUS, LocalizerStatus(stamp=1.2, state=LocalizerState.TRACKING))
         back = probe.wait_for(keys.NAV_STATUS, lambda s: s.localization == LocalizerState.TRACKING, timeout=10)
         assert "lost" not in back.message
+        at_goal(1.25)
+        probe.wait_for(keys.NAV_STATUS, lambda s: s.state == NavState.SUCCEEDED and s.goal_id == "g1", timeout=10)
         assert svc.alive, svc.log()

@@ -65,6 +65,9 @@ class BehaviorCore(GoalHolder):
         self.replanner = replanner
         self.front_horizon = max(self.b.gap_range, self.b.front_trigger, self.b.slow_distance)
         warm_up()                  # compile (or load) the numba kernels now, not in the first cycle
+        #: set by the shell from the localizer's status: while it is lost, the pose may be metres off, and
+        #: an arrival the pose shows is not declared (see ``_terminal``)
+        self.localization_lost = False
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
@@ -117,6 +120,14 @@ class BehaviorCore(GoalHolder):
             to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
             if not (self._succeeded or to_goal <= self.tolerance):
                 return None
+            if not self._succeeded and self.localization_lost:
+                # The pose is at the goal, but the localizer says the pose is not to be trusted: claimed
+                # now, the arrival may be metres from the goal. Stand, keep the goal, and decide again
+                # when the localizer is back (a pose given by `zenav pose`, or its own recovery).
+                self.module = Module.IDLE
+                return Decision(0.0, 0.0, Module.IDLE, previous, "", (
+                    f"at goal {self.goal_id!r} by the pose ({to_goal:.2f} m): arrival not confirmed until "
+                    "localization is back"), None, NO_GAPS, front, NavState.WAITING, to_goal)
             self._succeeded = True
             state, reason = NavState.SUCCEEDED, (f"goal {self.goal_id!r} reached ({to_goal:.2f} m <= "
                                                  f"{self.tolerance:.2f} m)")

@@ -90,10 +90,13 @@ class BehaviorService:
             self.publish_status(NavState.FAILED, 0.0, self.core.failed, plan.stamp)
 
     def on_localizer(self, msg: LocalizerStatus) -> None:
-        """Reported, not acted on: local avoidance works in the odom frame and goes on; what a lost pose
-        spoils (the plan, GTM's heading) is said in ``nav/status`` at once and on every status after."""
+        """Reported, and acted on only at the goal: local avoidance works in the odom frame and goes on;
+        what a lost pose spoils (the plan, GTM's heading) is said in ``nav/status`` at once and on every
+        status after; and no arrival is declared while lost (the core stands at what the pose calls the
+        goal and waits)."""
         was = self.localizer.state if self.localizer is not None else None
         self.localizer = msg
+        self.core.localization_lost = msg.state == LocalizerState.LOST
         if msg.state == was:
             return
         if msg.state == LocalizerState.LOST:
