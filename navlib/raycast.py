@@ -85,10 +85,20 @@ class SegmentCaster:
              circles: np.ndarray | None = None) -> np.ndarray:
         """Ranges (float64) along unit ``dirs`` (N x 2, world frame) from (x, y) to the nearest segment or
         circle (cx, cy, r); inf where nothing is hit within ``range_max``."""
-        circ = np.zeros((0, 3)) if circles is None else np.ascontiguousarray(circles, dtype=np.float64).reshape(-1, 3)
-        return _cast(float(x), float(y), np.ascontiguousarray(dirs, dtype=np.float64), float(range_max),
-                     self.segments, self.start, self.items, self.origin[0], self.origin[1], self.cell,
-                     self.nx, self.ny, circ)
+        circ = np.zeros((0, 3)) if circles is None else np.asarray(circles, dtype=np.float64).reshape(-1, 3)
+        return self.cast_parts(np.array([[x, y, 1.0, 0.0]]), dirs, np.zeros(len(dirs), np.int64), range_max,
+                               circ[None])
+
+    def cast_parts(self, frames: np.ndarray, dirs: np.ndarray, part: np.ndarray, range_max: float,
+                   circles: np.ndarray) -> np.ndarray:
+        """``cast`` for rays from several frames in one call, as a sweep cast in parts (motion skew) has a
+        pose and a world of its own per part: ray i leaves the frame ``frames[part[i]]`` = (x, y, cos,
+        sin) of its heading (P x 4) along ``dirs[i]`` turned by that heading, and meets the circles
+        ``circles[part[i]]`` (P x K x 3)."""
+        return _cast(np.ascontiguousarray(frames, dtype=np.float64), np.ascontiguousarray(dirs, dtype=np.float64),
+                     np.ascontiguousarray(part, dtype=np.int64), float(range_max), self.segments, self.start,
+                     self.items, self.origin[0], self.origin[1], self.cell, self.nx, self.ny,
+                     np.ascontiguousarray(circles, dtype=np.float64))
 
 
 @njit(cache=True)
@@ -118,14 +128,16 @@ def _file_segments(seg, x0, y0, cell, nx, ny):
 
 
 @njit(cache=True)
-def _cast(ox, oy, dirs, range_max, seg, start, items, x0, y0, cell, nx, ny, circles):
+def _cast(frames, dirs, part, range_max, seg, start, items, x0, y0, cell, nx, ny, circles):
     n = dirs.shape[0]
     out = np.full(n, np.inf)
     for i in range(n):
-        dx, dy = dirs[i, 0], dirs[i, 1]
+        p = part[i]
+        ox, oy, c, s = frames[p, 0], frames[p, 1], frames[p, 2], frames[p, 3]
+        dx, dy = c * dirs[i, 0] - s * dirs[i, 1], s * dirs[i, 0] + c * dirs[i, 1]
         best = np.inf
-        for k in range(circles.shape[0]):
-            cx, cy, cr = circles[k, 0], circles[k, 1], circles[k, 2]
+        for k in range(circles.shape[1]):
+            cx, cy, cr = circles[p, k, 0], circles[p, k, 1], circles[p, k, 2]
             b = (ox - cx) * dx + (oy - cy) * dy
             disc = b * b - ((ox - cx) ** 2 + (oy - cy) ** 2 - cr * cr)
             if disc >= 0:

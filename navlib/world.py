@@ -231,15 +231,27 @@ class World:
              sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0), beams: slice | None = None) -> np.ndarray:
         """Noise-free ranges (float32, metres) of ``profile`` from the laser on a robot at ``pose``;
         inf where nothing lies within range_max. Ranges below range_min are returned as they are.
-        ``beams``: only these beams of the sweep (motion skew casts a sweep in parts)."""
-        x, y, yaw = pose
-        c, s = math.cos(yaw), math.sin(yaw)
-        lx = x + c * sensor_pose[0] - s * sensor_pose[1]
-        ly = y + s * sensor_pose[0] + c * sensor_pose[1]
-        dirs = self._unit_rays(profile)
-        if beams is not None:
-            dirs = dirs[beams]
-        ly_yaw = yaw + sensor_pose[2]
-        cy, sy = math.cos(ly_yaw), math.sin(ly_yaw)
-        world_dirs = np.column_stack((cy * dirs[:, 0] - sy * dirs[:, 1], sy * dirs[:, 0] + cy * dirs[:, 1]))
-        return self.caster.cast(lx, ly, world_dirs, profile.range_max, self.moving_circles).astype(np.float32)
+        ``beams``: only these beams of the sweep."""
+        return self.cast_sweep([pose], [slice(None) if beams is None else beams], profile, sensor_pose)
+
+    def cast_sweep(self, poses: list[tuple[float, float, float]], parts: list[slice], profile: LaserProfile,
+                   sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                   moving: list[np.ndarray | None] | None = None) -> np.ndarray:
+        """One sweep cast in parts, in one call of the compiled caster (motion skew): the beams
+        ``parts[j]`` from a robot at ``poses[j]``, with the moving obstacles at ``moving[j]`` (M x 2;
+        None: where ``set_moving`` put them). Returns the parts' ranges one after the other (float32)."""
+        rays = self._unit_rays(profile)
+        frames = np.empty((len(parts), 4))
+        circles = np.repeat(self.moving_circles[None], len(parts), axis=0)
+        dirs, part = [], []
+        for j, ((x, y, yaw), beams) in enumerate(zip(poses, parts)):
+            c, s = math.cos(yaw), math.sin(yaw)
+            frames[j] = (x + c * sensor_pose[0] - s * sensor_pose[1], y + s * sensor_pose[0] + c * sensor_pose[1],
+                         math.cos(yaw + sensor_pose[2]), math.sin(yaw + sensor_pose[2]))
+            d = rays[beams]
+            dirs.append(d)
+            part.append(np.full(len(d), j, np.int64))
+            if moving is not None and moving[j] is not None:
+                circles[j, :, :2] = moving[j]
+        return self.caster.cast_parts(frames, np.concatenate(dirs), np.concatenate(part), profile.range_max,
+                                      circles).astype(np.float32)

@@ -85,6 +85,25 @@ def test_segment_caster_matches_the_numpy_caster_with_circles():
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
 
 
+def test_a_sweep_cast_in_parts_is_each_part_cast_from_its_own_frame_and_world():
+    """Motion skew casts one sweep in parts, each from its pose and with the circles where they were then,
+    in one call: every part must read as that part cast alone."""
+    rng = np.random.default_rng(5)
+    boxes = np.column_stack((rng.uniform(-5, 5, (30, 2)), rng.uniform(0.1, 1.0, (30, 2)), rng.uniform(-1, 1, 30)))
+    caster = SegmentCaster(box_edges(boxes))
+    rays = np.column_stack((np.cos(np.linspace(-2.0, 2.0, 90)), np.sin(np.linspace(-2.0, 2.0, 90))))
+    poses = rng.uniform(-4, 4, (3, 3))
+    circles = np.stack([np.column_stack((rng.uniform(-5, 5, (6, 2)), np.full(6, 0.3))) for _ in range(3)])
+    part = np.repeat(np.arange(3), 30)
+    frames = np.column_stack((poses[:, :2], np.cos(poses[:, 2]), np.sin(poses[:, 2])))
+    got = caster.cast_parts(frames, rays, part, 5.6, circles)
+    for j, (x, y, yaw) in enumerate(poses):
+        d = rays[part == j]
+        world = np.column_stack((math.cos(yaw) * d[:, 0] - math.sin(yaw) * d[:, 1],
+                                 math.sin(yaw) * d[:, 0] + math.cos(yaw) * d[:, 1]))
+        np.testing.assert_array_equal(got[part == j], caster.cast(x, y, world, 5.6, circles[j]))
+
+
 @pytest.mark.parametrize("name,make", scenarios(), ids=[n for n, _ in scenarios()])
 def test_bullet_finds_no_contact_where_the_exact_clearance_exceeds_contact_skip(name, make):
     """What lets the simulator skip Bullet's contact query: beyond CONTACT_SKIP it always says "free"."""

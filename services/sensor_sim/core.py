@@ -215,18 +215,17 @@ class Simulation:
             return self.noisy_pose.due(self.time)
         return []
 
-    def _cast_at(self, t: float, beams: slice | None = None) -> np.ndarray:
-        """Cast from the true state at time ``t`` (moving obstacles where they were then)."""
+    def _state_at(self, t: float) -> tuple[tuple[float, float, float], np.ndarray | None]:
+        """The true pose at time ``t`` and where the moving obstacles were then (None: now, as placed)."""
         if t >= self.time - 1e-9:
-            return self.world.cast(self.pose, self.laser, beams=beams)
+            return self.pose, None
         _, pose, moving = self.history.at(t)
-        if self.movers:
-            self.world.set_moving(moving[:, :2])
-        try:
-            return self.world.cast(pose, self.laser, beams=beams)
-        finally:
-            if self.movers:
-                self._place_movers()
+        return pose, (moving[:, :2] if self.movers else None)
+
+    def _cast_at(self, times: list[float], parts: list[slice]) -> np.ndarray:
+        """Cast the beams ``parts[j]`` from the true state at ``times[j]``, in one call."""
+        states = [self._state_at(t) for t in times]
+        return self.world.cast_sweep([p for p, _ in states], parts, self.laser, moving=[m for _, m in states])
 
     def scan_outage(self) -> bool:
         """True while the time is in one of ``sim.scan_outages``: no scan is delivered now."""
@@ -249,11 +248,11 @@ class Simulation:
             if lcfg.skew and lcfg.sweep_time > 0:
                 n = self.laser.beams
                 edges = np.linspace(0, n, SKEW_PARTS + 1).round().astype(int)
-                parts = [self._cast_at(min(self.time, stamp + lcfg.sweep_time * (a + b) / 2 / n), slice(a, b))
-                         for a, b in zip(edges, edges[1:])]
-                ranges = np.concatenate(parts).astype(np.float64)
+                pairs = list(zip(edges, edges[1:]))
+                ranges = self._cast_at([min(self.time, stamp + lcfg.sweep_time * (a + b) / 2 / n) for a, b in pairs],
+                                       [slice(a, b) for a, b in pairs]).astype(np.float64)
             else:
-                ranges = self._cast_at(stamp).astype(np.float64)
+                ranges = self._cast_at([stamp], [slice(None)]).astype(np.float64)
             ranges = range_noise(ranges, lcfg, self.laser_rng)
         ranges[ranges < self.laser.range_min] = np.nan
         ranges[ranges >= self.laser.range_max] = np.inf
