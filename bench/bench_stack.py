@@ -5,7 +5,7 @@ per wall second, and the launch overhead (processes up and the goal planned), me
 the runs.
 
     .venv/bin/python bench/bench_stack.py [--scenario default] [--runs 5] [--realtime-runs 1]
-    .venv/bin/python bench/bench_stack.py --compare paper barn mrpb --baseline 03157e7 [--data DIR]
+    .venv/bin/python bench/bench_stack.py --compare paper barn mrpb --baseline 03157e7 [--data DIR] [--passes 3]
 
 ``--compare``: lockstep sim/wall of our controller on a suite's cases (paper: its four scenarios; barn:
 train worlds 5, 125, 245; mrpb: the first test of four maps), today's code against the ``--baseline``
@@ -13,7 +13,8 @@ commit (checked out into a temporary git worktree and run as its own processes),
 old/new so both see the same machine load. Old and new run the same world (the baseline's: ideal
 conditions, pose from truth); a third column runs today's code under the scenario's own conditions
 (realistic, pose from the localizer where there is a map). sim/wall counts from the start of the run
-to arrival.
+to arrival. ``--passes N`` runs each suite N times, old and new interleaved, and prints per case the median
+of the N ratios (the summed row sums over every pass): on a shared machine one pass moves by 20 %.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def old_compatible(scen):
     return scenario_mod.load(str(path))
 
 
-def compare(suites: list[str], baseline: str, data: str) -> None:
+def compare(suites: list[str], baseline: str, data: str, passes: int = 1) -> None:
     import json
     import os
     import shutil
@@ -129,29 +130,37 @@ def compare(suites: list[str], baseline: str, data: str) -> None:
         warm = bm.write_scenario(scenario_mod.load("default"), Path(tempfile.mkdtemp()))
         subprocess.run([sys.executable, "-c", BASELINE_RUN, warm.path], cwd=tree, env=env, capture_output=True)
         run_scenario(warm, StackOptions(mode="lockstep", port=free_port(), log_dir=Path(tempfile.mkdtemp())))
-        print(f"{'suite':6s} {'case':34s} {'old sim/wall':>13s} {'new sim/wall':>13s} {'new, realistic':>15s}")
+        print(f"{'suite':6s} {'case':34s} {'old sim/wall':>13s} {'new sim/wall':>13s} {'new, realistic':>15s}"
+              + (f"   (median of {passes} passes, old and new interleaved)" if passes > 1 else ""))
         for suite in suites:
             sums = {k: [0.0, 0.0] for k in ("old", "new", "real")}
-            for scen in compare_cases(suite, data):
-                real_scen = bm.write_scenario(scen, Path(tempfile.mkdtemp()))
-                scen = old_compatible(real_scen)
-                out = subprocess.run([sys.executable, "-c", BASELINE_RUN, scen.path], cwd=tree, env=env,
-                                     capture_output=True, text=True)
-                if out.returncode != 0:
-                    raise SystemExit(f"baseline run failed:\n{out.stderr[-2000:]}")
-                rows = {"old": json.loads(out.stdout.strip().splitlines()[-1])}
-                # The same file under the old code's world (ideal conditions, pose from truth), then the
-                # scenario as it is today (realistic conditions, the default pose source).
-                for key, s_, opts in (("new", scen, {"conditions": "ideal", "pose": "truth"}), ("real", real_scen, {})):
-                    r = run_scenario(s_, StackOptions(mode="lockstep", port=free_port(),
-                                                      log_dir=Path(tempfile.mkdtemp()), **opts))
-                    rows[key] = {"ok": r.success, "sim": r.time, "wall": r.wall_time}
-                for key, row in rows.items():
-                    sums[key][0] += row["sim"]
-                    sums[key][1] += row["wall"]
-                mark = lambda row: f"{row['sim'] / row['wall']:6.1f}x{'' if row['ok'] else ' FAIL'}"
-                print(f"{suite:6s} {scen.name:34s} {mark(rows['old']):>13s} {mark(rows['new']):>13s} "
-                      f"{mark(rows['real']):>15s}", flush=True)
+            cases = [bm.write_scenario(scen, Path(tempfile.mkdtemp())) for scen in compare_cases(suite, data)]
+            per_case: dict[str, dict[str, list]] = {c.name: {"old": [], "new": [], "real": []} for c in cases}
+            for _ in range(passes):
+                for real_scen in cases:
+                    scen = old_compatible(real_scen)
+                    out = subprocess.run([sys.executable, "-c", BASELINE_RUN, scen.path], cwd=tree, env=env,
+                                         capture_output=True, text=True)
+                    if out.returncode != 0:
+                        raise SystemExit(f"baseline run failed:\n{out.stderr[-2000:]}")
+                    rows = {"old": json.loads(out.stdout.strip().splitlines()[-1])}
+                    # The same file under the old code's world (ideal conditions, pose from truth), then the
+                    # scenario as it is today (realistic conditions, the default pose source).
+                    for key, s_, opts in (("new", scen, {"conditions": "ideal", "pose": "truth"}),
+                                          ("real", real_scen, {})):
+                        r = run_scenario(s_, StackOptions(mode="lockstep", port=free_port(),
+                                                          log_dir=Path(tempfile.mkdtemp()), **opts))
+                        rows[key] = {"ok": r.success, "sim": r.time, "wall": r.wall_time}
+                    for key, row in rows.items():
+                        sums[key][0] += row["sim"]
+                        sums[key][1] += row["wall"]
+                        per_case[real_scen.name][key].append(row)
+            for name, got in per_case.items():
+                def mark(rows):
+                    ok = all(r["ok"] for r in rows)
+                    return f"{statistics.median(r['sim'] / r['wall'] for r in rows):6.1f}x{'' if ok else ' FAIL'}"
+                print(f"{suite:6s} {name:34s} {mark(got['old']):>13s} {mark(got['new']):>13s} "
+                      f"{mark(got['real']):>15s}", flush=True)
             print(f"{suite:6s} {'all (sim / wall summed)':34s} " + " ".join(
                 f"{sums[k][0] / sums[k][1]:{w}.1f}x" for k, w in (("old", 12), ("new", 12), ("real", 14))))
     finally:
@@ -167,6 +176,8 @@ def main() -> None:
     ap.add_argument("--compare", nargs="+", metavar="SUITE", help="paper, barn, mrpb: old vs new lockstep")
     ap.add_argument("--baseline", default="03157e7", help="commit to compare against (default 03157e7)")
     ap.add_argument("--data", default=None, help="folder with barn/ and mrpb/ (default $ZENAV_DATA)")
+    ap.add_argument("--passes", type=int, default=1, help="--compare: run each suite this many times, old and "
+                                                          "new interleaved; per case the median (default 1)")
     args = ap.parse_args()
     scen = scenario_mod.load(args.scenario)
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
@@ -175,7 +186,7 @@ def main() -> None:
     if args.compare:
         from zenav.testing import SHARED_DATA
 
-        compare(args.compare, args.baseline, args.data or str(SHARED_DATA))
+        compare(args.compare, args.baseline, args.data or str(SHARED_DATA), args.passes)
         return
     print(f"scenario {scen.name}")
     print(describe("lockstep", measure(scen, "lockstep", args.runs)))
