@@ -359,6 +359,7 @@ class SimTruth(Message):
     clearance: NonNegative = 0.0      # distance from the robot's edge to the nearest obstacle (capped)
     obstacles: Annotated[np.ndarray, Array("<f4", (None, 3))] | None = None  # moving circles (x, y, r)
     lockstep_timeouts: Annotated[int, Field(ge=0)] = 0
+    scan_seq: Annotated[int, Field(ge=-1)] = -1   # the newest scan taken at or before this step (-1: none)
 
 
 class SimWorld(Message):

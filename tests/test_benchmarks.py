@@ -232,9 +232,29 @@ def _recorded(xs: list[float], collide_at: int | None = None):
 
     from schemas import Pose, SimTruth
 
-    truth = [SimTruth(stamp=0.1 * i, step=i, pose=Pose(x=x, y=0.0, yaw=0.0), clearance=0.5,
+    truth = [SimTruth(stamp=0.1 * i, step=i, pose=Pose(x=x, y=0.0, yaw=0.0), clearance=0.5, scan_seq=i,
                       collisions=int(collide_at is not None and i >= collide_at)) for i, x in enumerate(xs)]
     return SimpleNamespace(truth=truth, states=[], poses=[], world_resets=[])
+
+
+def test_switches_count_the_decisions_of_the_run_by_scan_not_by_stamp():
+    """Under ``realistic`` the decision on scan k is stamped a latency (one step) before step k. A judge
+    ending the run at step 3 keeps the decisions on scans 0-3: the one on scan 4, stamped like step 3,
+    is after the end. A run ended by a decision keeps the decisions stamped up to it."""
+    from navlib.scenario import GoalSpec
+    from schemas import BehaviorState, Module
+    from zenav.run import RunResult, _finish
+
+    mods = [Module.GTM, Module.GTM, Module.FSTM, Module.FSTM, Module.GTM, Module.FSTM]
+    states = [BehaviorState(stamp=max(0.0, 0.1 * (k - 1)), module=m, scan_seq=k) for k, m in enumerate(mods)]
+    rec = _recorded([7.0, 8.0, 8.95, 9.05, 9.5, 9.8])
+    rec.states = states
+    judged = RunResult(scenario="s", mode="lockstep")
+    _finish(judged, rec, None, GoalSpec(pose=(10.0, 0.0, 0.0), tolerance=0.3, success_radius=1.0))
+    assert len(judged.trajectory) == 4 and judged.behavior_switches == 1      # GTM -> FSTM on scan 2 only
+    ended = RunResult(scenario="s", mode="lockstep", success=True)
+    _finish(ended, rec, 0.35, GoalSpec(pose=(8.0, 0.0, 0.0), tolerance=5.0))
+    assert ended.behavior_switches == 2                                        # scans 0-4: stamps <= 0.35
 
 
 def test_a_success_radius_ends_the_run_at_the_first_true_step_inside_it():

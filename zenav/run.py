@@ -469,14 +469,24 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
     judge_arrival(result, goal, arrived is not None)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
-    switches = 0
-    for a, b in zip(states, states[1:]):
-        if a.module != b.module:
-            switches += 1
-    result.behavior_switches = switches
+    result.behavior_switches = count_switches(states, truth[-1].scan_seq if arrived is not None else None,
+                                              end_stamp)
     dt = np.diff(traj[:, 0], append=traj[-1, 0])
     for m in set(modules):
         result.module_time[m] = float(dt[np.array(modules) == m].sum())
+
+
+def count_switches(states: list[BehaviorState], last_scan: int | None = None, end_stamp: float | None = None) -> int:
+    """Changes of the active module over the decisions that are part of the run. Where the judge ended the
+    run at a step (``last_scan``: the newest scan taken by then), those are the decisions on the scans up
+    to it, by scan seq: under ``realistic`` a decision carries its scan's stamp, a laser latency before
+    the step that took it, so the decision on the next step's scan would pass a test by stamp. Where the
+    run ended at a decision (``end_stamp``: its stamp, or the time limit's), the decisions stamped up to it."""
+    if last_scan is not None and last_scan >= 0:
+        states = [s for s in states if 0 <= s.scan_seq <= last_scan]
+    elif end_stamp is not None:
+        states = [s for s in states if s.stamp <= end_stamp + 1e-9]
+    return sum(a.module != b.module for a, b in zip(states, states[1:]))
 
 
 def localization_error(truth: list[SimTruth], poses: list[Pose2D]) -> dict[str, float]:

@@ -101,6 +101,7 @@ class SensorSimService:
         self.pub_truth.put(SimTruth(stamp=t, seq=seq, pose=Pose(x=mx, y=my, yaw=myaw), linear=v, angular=w,
                                     step=seq, in_collision=sim.in_collision, collisions=sim.collisions,
                                     clearance=max(0.0, sim.clearance), lockstep_timeouts=self.timeouts,
+                                    scan_seq=sim.scan_seq - 1,
                                     obstacles=sim.moving_obstacles().astype("float32") if sim.movers else None))
         self.pub_clock.put(SimClock(stamp=t, seq=seq, step=seq, lockstep=self.lockstep, timeouts=self.timeouts))
 
