@@ -107,7 +107,9 @@ def run_stack(endpoint: str, scen_name: str, duration: float, rate: float, logs:
                     if msg.stamp in seq_at_stamp:
                         got[name].setdefault(seq_at_stamp[msg.stamp], t)
                 return
-            if msg.scan_seq >= 0 and (name != "base/cmd" or msg.reason == "cmd"):
+            # Any base/cmd carrying a scan seq answers that scan: "cmd" as commanded, "limit" or a collision
+            # monitor's action when motor_bridge changed it on the way (watchdog and e-stop carry none).
+            if msg.scan_seq >= 0:
                 with lock:
                     got[name].setdefault(msg.scan_seq, t)
                     sizes[name].append(len(payload))

@@ -23,7 +23,7 @@ import zenoh
 from schemas import MESSAGE_FOR_KEY, Keys, Message, MessageError
 
 from services.runtime.node import in_arrival_order
-from services.runtime.security import GRANTS, Grant
+from services.runtime.security import GRANTS, Grant, register_identity
 from services.runtime.zconfig import ZenohOptions, router_options
 
 
@@ -44,6 +44,7 @@ def free_port() -> int:
 #: (tests fake scans, commands and base states). Services started by the harness speak as themselves.
 TEST_IDENTITY = "test"
 HARNESS_GRANTS = {**GRANTS, TEST_IDENTITY: Grant(everything=True)}
+register_identity(TEST_IDENTITY)       # the harness's routers grant it: no "no row in GRANTS" warning
 
 
 class Router:

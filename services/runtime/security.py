@@ -185,9 +185,19 @@ def load_credentials(directory: Path | None = None, identities: tuple[str, ...] 
     return Credentials(directory, users)
 
 
+#: identities granted by a router of their own, beyond GRANTS (a test harness's; see ``register_identity``)
+_REGISTERED: set[str] = set()
+
+
+def register_identity(identity: str) -> None:
+    """Say that ``identity`` is granted by a router configured for it (a harness's router with extra
+    grants), so a client speaking as it is not warned that a zenav router will refuse it."""
+    _REGISTERED.add(identity)
+
+
 def client_auth(identity: str, directory: Path | None = None) -> dict:
     """The ``transport/auth/usrpwd`` block a client of identity ``identity`` sends."""
-    if identity not in GRANTS:
+    if identity not in GRANTS and identity not in _REGISTERED:
         import logging
 
         logging.getLogger("zenav.security").warning(
