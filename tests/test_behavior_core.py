@@ -321,18 +321,22 @@ def test_selector_enters_cfm_from_fstm_in_a_narrow_passage():
 
 
 # --- the selector: GTM, FSTM, PRM, WM -----------------------------------------------------------------
-def test_no_arrival_is_declared_while_localization_is_lost():
+@pytest.mark.parametrize("name", ["kang2008", "dwa", "vff", "vfh", "eband"])
+def test_no_arrival_is_declared_while_localization_is_lost(name):
     """At the goal by the pose, with the localizer lost: a stop and WAITING, not SUCCEEDED; the goal is kept
     and declared reached once the localizer is back, or driven to if the recovered pose is elsewhere. An
-    arrival declared before the loss stands."""
-    core = BehaviorCore(CFG)
+    arrival declared before the loss stands. The same for every controller (the rule is the goal's)."""
+    from services.behavior.controller import CONTROLLERS
+
+    core = CONTROLLERS[name](CFG)
     core.set_goal((0.2, 0.1, 0.0), 0.3, "near")
     core.localization_lost = True
     d = core.step(0.1, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL)
     assert (d.nav_state, d.linear, d.angular) == (NavState.WAITING, 0.0, 0.0) and "not confirmed" in d.reason
+    assert d.distance_left == pytest.approx(math.hypot(0.2, 0.1))
     core.localization_lost = False
     d = core.step(0.2, (-3.0, 0.0, 0.0), np.empty((0, 2)), CELL)          # back: the pose was 3 m off
-    assert d.nav_state == NavState.ACTIVE and d.module == Module.GTM and d.linear > 0
+    assert d.nav_state == NavState.ACTIVE and d.module != Module.IDLE
     d = core.step(0.3, (0.0, 0.0, 0.0), np.empty((0, 2)), CELL)
     assert d.nav_state == NavState.SUCCEEDED
     core.localization_lost = True

@@ -11,7 +11,6 @@ when its band cannot be deformed out of collision (Quinlan and Khatib's own rule
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,11 +81,9 @@ class PathFollower(GoalHolder):
             return self._stop(previous, "no goal", front, NavState.IDLE)
         if self.failed:
             return self._stop(previous, self.failed, front, NavState.FAILED)
-        to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
-        if self._succeeded or to_goal <= self.tolerance:
-            self._succeeded = True
-            return self._stop(previous, f"goal {self.goal_id!r} reached ({to_goal:.2f} m <= "
-                              f"{self.tolerance:.2f} m)", front, NavState.SUCCEEDED)
+        arrived = self.arrival(pose)
+        if arrived is not None:
+            return self._stop(previous, arrived[1], front, arrived[0], arrived[2])
         self.module = self.MODULE
         tracker = self._tracker(pose)
         s, offset = tracker.project(pose[:2])
@@ -101,7 +98,7 @@ class PathFollower(GoalHolder):
         return Decision(v, w, self.MODULE, previous, "", out.reason, (float(target[0]), float(target[1])),
                         NO_GAPS, front, NavState.ACTIVE, max(0.0, left), path=out.path)
 
-    def _stop(self, previous: Module, reason: str, front: float, nav: NavState) -> Decision:
+    def _stop(self, previous: Module, reason: str, front: float, nav: NavState, left: float = 0.0) -> Decision:
         self.module = Module.IDLE
         self.command_vw = (0.0, 0.0)
-        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, nav, 0.0)
+        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, nav, left)

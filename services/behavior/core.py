@@ -65,9 +65,6 @@ class BehaviorCore(GoalHolder):
         self.replanner = replanner
         self.front_horizon = max(self.b.gap_range, self.b.front_trigger, self.b.slow_distance)
         warm_up()                  # compile (or load) the numba kernels now, not in the first cycle
-        #: set by the shell from the localizer's status: while it is lost, the pose may be metres off, and
-        #: an arrival the pose shows is not declared (see ``_terminal``)
-        self.localization_lost = False
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
@@ -117,22 +114,13 @@ class BehaviorCore(GoalHolder):
         elif self.failed:
             state, reason = NavState.FAILED, self.failed
         else:
-            to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
-            if not (self._succeeded or to_goal <= self.tolerance):
+            arrived = self.arrival(pose)
+            if arrived is None:
                 return None
-            if not self._succeeded and self.localization_lost:
-                # The pose is at the goal, but the localizer says the pose is not to be trusted: claimed
-                # now, the arrival may be metres from the goal. Stand, keep the goal, and decide again
-                # when the localizer is back (a pose given by `zenav pose`, or its own recovery).
-                self.module = Module.IDLE
-                return Decision(0.0, 0.0, Module.IDLE, previous, "", (
-                    f"at goal {self.goal_id!r} by the pose ({to_goal:.2f} m): arrival not confirmed until "
-                    "localization is back"), None, NO_GAPS, front, NavState.WAITING, to_goal)
-            self._succeeded = True
-            state, reason = NavState.SUCCEEDED, (f"goal {self.goal_id!r} reached ({to_goal:.2f} m <= "
-                                                 f"{self.tolerance:.2f} m)")
+            state, reason, left = arrived
         self.module = Module.IDLE
-        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, state, 0.0)
+        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, state,
+                        left if state == NavState.WAITING else 0.0)
 
     def _observe(self, stamp, pose, pts, resolution, front):
         """GTM's path check, FSTM and CFM, the progress monitor: the guards' inputs."""

@@ -104,11 +104,9 @@ class DWACore(GoalHolder):
             return self._stop(previous, Module.IDLE, "no goal", front, NavState.IDLE, 0.0)
         if self.failed:
             return self._stop(previous, Module.IDLE, self.failed, front, NavState.FAILED, 0.0)
-        to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
-        if self._succeeded or to_goal <= self.tolerance:
-            self._succeeded = True
-            return self._stop(previous, Module.IDLE, f"goal {self.goal_id!r} reached ({to_goal:.2f} m <= "
-                              f"{self.tolerance:.2f} m)", front, NavState.SUCCEEDED, 0.0)
+        arrived = self.arrival(pose)
+        if arrived is not None:
+            return self._stop(previous, Module.IDLE, arrived[1], front, arrived[0], arrived[2])
 
         self.module = Module.DWA
         tracker = self._tracker(pose)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from schemas import NavState
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -92,6 +93,10 @@ class GoalHolder:
 
     failed: str = ""            # why the goal failed ("" while it has not): the step reports FAILED with it
     _planned: bool = False      # the planner has delivered a path for this goal
+    _succeeded: bool = False    # the goal was declared reached (it stays so until a new goal)
+    #: set by the shell from the localizer's status: while it is lost the pose may be metres off, and an
+    #: arrival the pose shows is not declared (``arrival``)
+    localization_lost: bool = False
 
     def set_goal(self, goal_xy_yaw: tuple[float, float, float], tolerance: float, goal_id: str) -> None:
         self.goal = tuple(float(v) for v in goal_xy_yaw)
@@ -102,6 +107,22 @@ class GoalHolder:
         self.failed = ""
         self._planned = False
         self._reset_navigation()
+
+    def arrival(self, pose: tuple[float, float, float]) -> tuple[NavState, str, float] | None:
+        """(SUCCEEDED, why, 0) once the pose is within tolerance of the goal, and from then on until a new
+        goal; None while it is not. Within tolerance with the localizer lost: (WAITING, why, distance): the
+        pose is not to be trusted and, claimed now, the arrival may be metres from the goal, so the robot
+        stands and keeps the goal, decided again when the localizer is back (its own recovery, or a pose
+        given by `zenav pose`)."""
+        assert self.goal is not None
+        to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
+        if not (self._succeeded or to_goal <= self.tolerance):
+            return None
+        if not self._succeeded and self.localization_lost:
+            return NavState.WAITING, (f"at goal {self.goal_id!r} by the pose ({to_goal:.2f} m): arrival not "
+                                      "confirmed until localization is back"), to_goal
+        self._succeeded = True
+        return NavState.SUCCEEDED, f"goal {self.goal_id!r} reached ({to_goal:.2f} m <= {self.tolerance:.2f} m)", 0.0
 
     @property
     def planned(self) -> bool:
