@@ -238,9 +238,9 @@ def _recorded(xs: list[float], collide_at: int | None = None):
 
 
 def test_switches_count_the_decisions_of_the_run_by_scan_not_by_stamp():
-    """Under ``realistic`` the decision on scan k is stamped a latency (one step) before step k. A judge
-    ending the run at step 3 keeps the decisions on scans 0-3: the one on scan 4, stamped like step 3,
-    is after the end. A run ended by a decision keeps the decisions stamped up to it."""
+    """Under ``realistic`` the decision on scan k is stamped a latency (one step) before step k. A judge or
+    a time limit ending the run at step 3 keeps the decisions on scans 0-3: the one on scan 4, stamped like
+    step 3, is after the end. A run ended by a decision keeps the decisions stamped up to it."""
     from navlib.scenario import GoalSpec
     from schemas import BehaviorState, Module
     from zenav.run import RunResult, _finish
@@ -252,6 +252,9 @@ def test_switches_count_the_decisions_of_the_run_by_scan_not_by_stamp():
     judged = RunResult(scenario="s", mode="lockstep")
     _finish(judged, rec, None, GoalSpec(pose=(10.0, 0.0, 0.0), tolerance=0.3, success_radius=1.0))
     assert len(judged.trajectory) == 4 and judged.behavior_switches == 1      # GTM -> FSTM on scan 2 only
+    late = RunResult(scenario="s", mode="lockstep", timeout=True)                 # the time limit at 0.3 s
+    _finish(late, rec, 0.3, GoalSpec(pose=(20.0, 0.0, 0.0), tolerance=0.3))
+    assert len(late.trajectory) == 4 and late.behavior_switches == 1
     ended = RunResult(scenario="s", mode="lockstep", success=True)
     _finish(ended, rec, 0.35, GoalSpec(pose=(8.0, 0.0, 0.0), tolerance=5.0))
     assert ended.behavior_switches == 2                                        # scans 0-4: stamps <= 0.35

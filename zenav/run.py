@@ -120,6 +120,13 @@ class Recorder:
         for s in self._subs:
             s.undeclare()
 
+    def has_decision_for(self, end_stamp: float) -> bool:
+        """A behavior state answers the newest scan taken at or before ``end_stamp`` (per the truth)."""
+        with self.lock:
+            seqs = [t.scan_seq for t in self.truth if t.stamp <= end_stamp + 1e-9]
+            last = max(seqs, default=-1)
+            return last < 0 or any(s.scan_seq >= last for s in self.states)
+
     def latest(self) -> tuple[SimTruth | None, BehaviorState | None, NavStatus | None]:
         with self.lock:
             return (self.truth[-1] if self.truth else None, self.states[-1] if self.states else None, self.status)
@@ -369,6 +376,14 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
                 # The ground truth of the final step is in flight on another key: let it land.
                 wait(lambda: recorder.latest()[0] is not None and recorder.latest()[0].stamp >= end_stamp[0],
                      5.0, "the last ground-truth message")
+                if result.timeout or not (result.success or result.failed):
+                    # A run ended at a step (the time limit, the judge): the decision on that step's scan
+                    # races the next step's truth here. Let it land too, so the run's decisions (switches)
+                    # and poses are the same from run to run; realtime may have none to wait for.
+                    try:
+                        wait(lambda: recorder.has_decision_for(end_stamp[0]), 2.0, "the last decision")
+                    except TimeoutError:
+                        pass
         except TimeoutError as exc:
             result.timeout = True
             result.reason = f"wall-clock limit: {exc}"
@@ -469,17 +484,17 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
     judge_arrival(result, goal, arrived is not None)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
-    result.behavior_switches = count_switches(states, truth[-1].scan_seq if arrived is not None else None,
-                                              end_stamp)
+    ended_at_step = arrived is not None or result.timeout
+    result.behavior_switches = count_switches(states, truth[-1].scan_seq if ended_at_step else None, end_stamp)
     dt = np.diff(traj[:, 0], append=traj[-1, 0])
     for m in set(modules):
         result.module_time[m] = float(dt[np.array(modules) == m].sum())
 
 
 def count_switches(states: list[BehaviorState], last_scan: int | None = None, end_stamp: float | None = None) -> int:
-    """Changes of the active module over the decisions that are part of the run. Where the judge ended the
-    run at a step (``last_scan``: the newest scan taken by then), those are the decisions on the scans up
-    to it, by scan seq: under ``realistic`` a decision carries its scan's stamp, a laser latency before
+    """Changes of the active module over the decisions that are part of the run. Where the judge or the
+    time limit ended the run at a step (``last_scan``: the newest scan taken by then), those are the
+    decisions on the scans up to it, by scan seq: under ``realistic`` a decision carries its scan's stamp, a laser latency before
     the step that took it, so the decision on the next step's scan would pass a test by stamp. Where the
     run ended at a decision (``end_stamp``: its stamp, or the time limit's), the decisions stamped up to it."""
     if last_scan is not None and last_scan >= 0:
