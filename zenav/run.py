@@ -494,9 +494,10 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
 def count_switches(states: list[BehaviorState], last_scan: int | None = None, end_stamp: float | None = None) -> int:
     """Changes of the active module over the decisions that are part of the run. Where the judge or the
     time limit ended the run at a step (``last_scan``: the newest scan taken by then), those are the
-    decisions on the scans up to it, by scan seq: under ``realistic`` a decision carries its scan's stamp, a laser latency before
-    the step that took it, so the decision on the next step's scan would pass a test by stamp. Where the
-    run ended at a decision (``end_stamp``: its stamp, or the time limit's), the decisions stamped up to it."""
+    decisions on the scans up to it, by scan seq: under ``realistic`` a decision carries its scan's stamp,
+    a laser latency before the step that took it, so the decision on the next step's scan would pass a
+    test by stamp. Where a decision ended the run (``end_stamp``: its stamp), the decisions stamped up to
+    it."""
     if last_scan is not None and last_scan >= 0:
         states = [s for s in states if 0 <= s.scan_seq <= last_scan]
     elif end_stamp is not None:
