@@ -376,14 +376,14 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
                 # The ground truth of the final step is in flight on another key: let it land.
                 wait(lambda: recorder.latest()[0] is not None and recorder.latest()[0].stamp >= end_stamp[0],
                      5.0, "the last ground-truth message")
-                if result.timeout or not (result.success or result.failed):
-                    # A run ended at a step (the time limit, the judge): the decision on that step's scan
-                    # races the next step's truth here. Let it land too, so the run's decisions (switches)
-                    # and poses are the same from run to run; realtime may have none to wait for.
-                    try:
-                        wait(lambda: recorder.has_decision_for(end_stamp[0]), 2.0, "the last decision")
-                    except TimeoutError:
-                        pass
+                # A run ended at a step (the time limit, the judge): the decision on that step's scan races
+                # the next step's truth here. Let it land too, so the run's decisions (switches) and poses
+                # are the same from run to run (a run a decision ended has it already; realtime may have
+                # none to wait for).
+                try:
+                    wait(lambda: recorder.has_decision_for(end_stamp[0]), 2.0, "the last decision")
+                except TimeoutError:
+                    pass
         except TimeoutError as exc:
             result.timeout = True
             result.reason = f"wall-clock limit: {exc}"

@@ -110,17 +110,16 @@ class BehaviorCore(GoalHolder):
     def _terminal(self, previous: Module, front: float, pose) -> Decision | None:
         """No goal, a failed goal, or the goal reached: stop (None: keep navigating)."""
         if self.goal is None:
-            state, reason = NavState.IDLE, "no goal"
+            state, reason, left = NavState.IDLE, "no goal", 0.0
         elif self.failed:
-            state, reason = NavState.FAILED, self.failed
+            state, reason, left = NavState.FAILED, self.failed, 0.0
         else:
             arrived = self.arrival(pose)
             if arrived is None:
                 return None
             state, reason, left = arrived
         self.module = Module.IDLE
-        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, state,
-                        left if state == NavState.WAITING else 0.0)
+        return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, state, left)
 
     def _observe(self, stamp, pose, pts, resolution, front):
         """GTM's path check, FSTM and CFM, the progress monitor: the guards' inputs."""

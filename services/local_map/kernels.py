@@ -121,9 +121,11 @@ def cycle(odom_xy, keys, seen, stamp, x, y, yaw, lx, ly, lyaw, ranges, angles, r
                     keep[i] = False
 
     # 4: renew with the valid returns, new points first so they win their cell
+    valid = np.empty(n, np.bool_)
     n_new = 0
     for j in range(n):
-        if math.isfinite(ranges[j]) and range_min <= ranges[j] < range_max:
+        valid[j] = math.isfinite(ranges[j]) and range_min <= ranges[j] < range_max
+        if valid[j]:
             n_new += 1
     n_kept = 0
     for i in range(n_old):
@@ -135,8 +137,8 @@ def cycle(odom_xy, keys, seen, stamp, x, y, yaw, lx, ly, lyaw, ranges, angles, r
     new_keys = np.empty(total, np.int64)
     k = 0
     for j in range(n):
-        r = ranges[j]
-        if math.isfinite(r) and range_min <= r < range_max:
+        if valid[j]:
+            r = ranges[j]
             a = angles[j] + gyaw
             px, py = gx + r * math.cos(a), gy + r * math.sin(a)
             xy[k, 0], xy[k, 1] = px, py
