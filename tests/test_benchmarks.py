@@ -237,10 +237,11 @@ def _recorded(xs: list[float], collide_at: int | None = None):
     return SimpleNamespace(truth=truth, states=[], poses=[], world_resets=[])
 
 
-def test_switches_count_the_decisions_of_the_run_by_scan_not_by_stamp():
+def test_switches_and_modules_follow_the_decisions_of_the_run_by_scan_not_by_stamp():
     """Under ``realistic`` the decision on scan k is stamped a latency (one step) before step k. A judge or
     a time limit ending the run at step 3 keeps the decisions on scans 0-3: the one on scan 4, stamped like
-    step 3, is after the end. A run ended by a decision keeps the decisions stamped up to it."""
+    step 3, is after the end; and each step's row carries the module decided on that step's scan. A run
+    ended by a decision keeps the decisions stamped up to it."""
     from navlib.scenario import GoalSpec
     from schemas import BehaviorState, Module
     from zenav.run import RunResult, _finish
@@ -252,6 +253,9 @@ def test_switches_count_the_decisions_of_the_run_by_scan_not_by_stamp():
     judged = RunResult(scenario="s", mode="lockstep")
     _finish(judged, rec, None, GoalSpec(pose=(10.0, 0.0, 0.0), tolerance=0.3, success_radius=1.0))
     assert len(judged.trajectory) == 4 and judged.behavior_switches == 1      # GTM -> FSTM on scan 2 only
+    # each step shows the decision on its own scan (by stamp, step 1 would show scan 2's FSTM)
+    assert judged.modules == ["GTM", "GTM", "FSTM", "FSTM"]
+    assert judged.module_time == pytest.approx({"GTM": 0.2, "FSTM": 0.1})
     late = RunResult(scenario="s", mode="lockstep", timeout=True)                 # the time limit at 0.3 s
     _finish(late, rec, 0.3, GoalSpec(pose=(20.0, 0.0, 0.0), tolerance=0.3))
     assert len(late.trajectory) == 4 and late.behavior_switches == 1

@@ -457,14 +457,16 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
         result.success, result.failed, result.timeout = True, False, False
         result.reason = (f"the robot's true centre came within the success radius "
                          f"({goal.success_radius:.2f} m) of the goal")
-    # Behavior states in stamp order, so each truth row gets the module active at its time.
-    states = sorted(rec.states, key=lambda s: s.stamp)
-    st_stamps = np.array([s.stamp for s in states])
+    ended_at_step = arrived is not None or result.timeout
+    states = run_decisions(rec.states, truth[-1].scan_seq if ended_at_step else None, end_stamp)
+    # each step's module: the decision on the newest scan taken by then (its stamp, a laser latency
+    # earlier under ``realistic``, would give the decision on the next step's scan)
+    seqs = np.array([s.scan_seq for s in states])
     rows, modules = [], []
     prev_collisions = 0
     for t in truth:
         rows.append([t.stamp, t.pose.x, t.pose.y, t.pose.yaw, t.linear, t.angular, t.clearance])
-        i = int(np.searchsorted(st_stamps, t.stamp, side="right")) - 1
+        i = int(np.searchsorted(seqs, t.scan_seq, side="right")) - 1 if t.scan_seq >= 0 else -1
         modules.append(states[i].module.value if i >= 0 else "IDLE")
         if t.collisions > prev_collisions:
             result.collision_points.append([t.pose.x, t.pose.y])
@@ -484,25 +486,26 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
     judge_arrival(result, goal, arrived is not None)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
-    ended_at_step = arrived is not None or result.timeout
-    result.behavior_switches = count_switches(states, truth[-1].scan_seq if ended_at_step else None, end_stamp)
+    result.behavior_switches = sum(a.module != b.module for a, b in zip(states, states[1:]))
     dt = np.diff(traj[:, 0], append=traj[-1, 0])
     for m in set(modules):
         result.module_time[m] = float(dt[np.array(modules) == m].sum())
 
 
-def count_switches(states: list[BehaviorState], last_scan: int | None = None, end_stamp: float | None = None) -> int:
-    """Changes of the active module over the decisions that are part of the run. Where the judge or the
-    time limit ended the run at a step (``last_scan``: the newest scan taken by then), those are the
-    decisions on the scans up to it, by scan seq: under ``realistic`` a decision carries its scan's stamp,
-    a laser latency before the step that took it, so the decision on the next step's scan would pass a
-    test by stamp. Where a decision ended the run (``end_stamp``: its stamp), the decisions stamped up to
-    it."""
-    if last_scan is not None and last_scan >= 0:
-        states = [s for s in states if 0 <= s.scan_seq <= last_scan]
-    elif end_stamp is not None:
-        states = [s for s in states if s.stamp <= end_stamp + 1e-9]
-    return sum(a.module != b.module for a, b in zip(states, states[1:]))
+def run_decisions(states: list[BehaviorState], last_scan: int | None = None,
+                  end_stamp: float | None = None) -> list[BehaviorState]:
+    """The decisions that are part of the run, in scan order (one per scan: each answers the scan of its
+    ``scan_seq``). Where the judge or the time limit ended the run at a step (``last_scan``: the newest scan
+    taken by then), the decisions on the scans up to it: under ``realistic`` a decision carries its scan's
+    stamp, a laser latency before the step that took it, so the decision on the next step's scan would pass
+    a test by stamp. Where a decision ended the run (``end_stamp``: its stamp), the decisions up to that one.
+    Switches, and the module of each trajectory row, are counted over these."""
+    order = sorted((s for s in states if s.scan_seq >= 0), key=lambda s: s.scan_seq)
+    if (last_scan is None or last_scan < 0) and end_stamp is not None:
+        last_scan = max((s.scan_seq for s in order if s.stamp <= end_stamp + 1e-9), default=-1)
+    if last_scan is None:
+        return order
+    return [s for s in order if s.scan_seq <= last_scan]
 
 
 def localization_error(truth: list[SimTruth], poses: list[Pose2D]) -> dict[str, float]:
