@@ -257,6 +257,29 @@ def test_a_kidnapped_robot_is_reported_lost():
     assert lost_at and lost_at[0] - 31 <= (CFG.localizer.lost_time + 1.0) / 0.1
 
 
+def test_lost_ends_only_after_the_estimate_has_been_good_for_lost_clear_time():
+    """A cloud whose spread sits at ``lost_std_xy`` flapped lost / tracking every few scans (MRPB
+    shopping_mall_partially_unknown_3: five times in 15 s). Lost begins at the first bad update and ends
+    once the spread has been within bounds for ``lost_clear_time`` seconds without a break."""
+    cfg = CFG.localizer
+    loc = Localizer(small_room(), cfg)
+    loc.set_pose((1.0, 1.0, 0.0))
+    wide, tight = cfg.lost_std_xy * 1.2, cfg.lost_std_xy * 0.8
+    # 10 Hz: good for 1 s, bad for 0.5 s, flapping (bad every other update) for 2 s, then good
+    spreads = [tight] * 10 + [wide] * 5 + [wide, tight] * 10 + [tight] * 30
+    states = []
+    for k, std in enumerate(spreads):
+        loc.s.covariance = np.diag([std * std, std * std, 0.01])
+        loc.s.cluster_weight, loc.s.match = 1.0, 1.0
+        loc._judge(0.1 * k)
+        states.append(loc.status)
+    last_bad = max(k for k, std in enumerate(spreads) if std == wide)
+    clear = round(cfg.lost_clear_time / 0.1)
+    assert clear >= 2 and states[:10] == [TRACKING] * 10
+    assert states[10:last_bad + clear + 1] == [LOST] * (last_bad + clear - 9)       # no flap back in between
+    assert states[last_bad + clear + 1:] == [TRACKING] * (len(spreads) - last_bad - clear - 1)
+
+
 # --- bad input ------------------------------------------------------------------------------------------------
 def small_room() -> OccupancyGrid:
     data = np.zeros((60, 80), np.int8)

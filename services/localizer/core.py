@@ -27,7 +27,8 @@ One cycle (:meth:`Localizer.update`, called once per scan with the odometry at t
    puts odometry's pose on it, and a status: ``tracking``, ``global`` (global localization still
    searching), ``lost`` (spread above ``lost_std_xy`` / ``lost_std_yaw``, or on average over the last
    ``lost_time`` seconds fewer than ``lost_match`` of the beams are consistent with the map: a beam whose
-   ray crosses a map obstacle before its end contradicts the estimate, see ``match_fraction``).
+   ray crosses a map obstacle before its end contradicts the estimate, see ``match_fraction``; ``lost``
+   ends once neither has been so for ``lost_clear_time`` seconds).
 
 Global localization (``set_global``) draws its set from its first scan: ``correlative_search`` matches
 the scan against the whole map and keeps the best poses, then the cycle above goes on.
@@ -348,7 +349,8 @@ class _State:
     w_slow: float = 0.0
     w_fast: float = 0.0
     matches: list = field(default_factory=list)   # (stamp, match) of the last lost_time seconds
-    good_since: float | None = None   # global mode: stamp since which the cluster has been tight
+    good_since: float | None = None   # stamp since which the cluster has been tight (global mode) or, while
+                                      #   lost, good enough to track (the hysteresis of ``lost``)
     estimate: Pose3 = (0.0, 0.0, 0.0)
     covariance: np.ndarray = field(default_factory=lambda: np.diag([1.0, 1.0, 1.0]))
     map_odom: Pose3 = (0.0, 0.0, 0.0)
@@ -540,7 +542,13 @@ class Localizer:
                 s.w_slow = s.w_fast = 0.0
             s.lost = False
             return
-        s.lost = not (spread_ok and match_ok)
+        if not (spread_ok and match_ok):
+            s.lost, s.good_since = True, None
+        elif s.lost:
+            # back to tracking only once the estimate has been good for ``lost_clear_time``: a cloud whose
+            # spread or cluster weight sits at a threshold would otherwise flap every scan
+            s.good_since = stamp if s.good_since is None else s.good_since
+            s.lost = stamp - s.good_since < cfg.lost_clear_time - 1e-9
 
     def _result(self, odom: Pose3 | None, updated: bool, used: int, skipped: int, warning: str) -> Estimate:
         """The pose is the map -> odom correction applied to the odometry of this scan."""

@@ -458,6 +458,7 @@ class LocalizerConfig(_Section):
     lost_time: float = NonNeg
     lost_std_xy: float = Pos
     lost_std_yaw: float = Pos
+    lost_clear_time: float = NonNeg
     converged_std_xy: float = Pos
     converged_time: float = NonNeg
     odom_jump: float = Pos

@@ -374,6 +374,8 @@ localizer:
   lost_time: 2.0              # s (stamps) over which the match is averaged
   lost_std_xy: 0.5            # m; a cluster wider than this is lost
   lost_std_yaw: 0.5           # rad; a cluster wider than this is lost
+  lost_clear_time: 1.0        # s (stamps) the estimate must be good again before lost ends (ours: a spread
+                              #   or cluster weight at a threshold flapped lost/tracking every few scans)
   converged_std_xy: 0.15      # m; global localization ends when the cluster is this tight ...
   converged_time: 1.0         # s (stamps) ... for this long (one scan can favour a look-alike place)
   odom_jump: 1.0              # m of odometry between two scans taken as a reset of odometry, not motion
