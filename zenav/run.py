@@ -77,7 +77,7 @@ class RunResult:
 class Recorder:
     """Collects the run's ground truth, behavior and status (Zenoh threads in, main thread reads)."""
 
-    def __init__(self, session: zenoh.Session, robot_keys: Keys):
+    def __init__(self, session: zenoh.Session, robot_keys: Keys, poses: bool = True):
         self.lock = threading.Lock()
         self.truth: list[SimTruth] = []
         self.states: list[BehaviorState] = []
@@ -89,9 +89,11 @@ class Recorder:
         self.max_step = -1
         self.world_resets: list[str] = []          # the simulator went back in time: it restarted
         self._subs = []
+        # ``poses``: the published pose, for the localizer's error against the truth; a run whose pose is the
+        # simulator's own does not subscribe (one delivery per cycle less on a 2-core machine)
         for suffix, typ, sink in ((keys.SIM_TRUTH, SimTruth, self.truth), (keys.BEHAVIOR_STATE, BehaviorState, self.states),
                                   (keys.PLAN, PathMsg, self.plans), (keys.NAV_STATUS, NavStatus, None),
-                                  (keys.POSE, Pose2D, self.poses)):
+                                  *(((keys.POSE, Pose2D, self.poses),) if poses else ())):
             self._subs.append(session.declare_subscriber(robot_keys.key(suffix), self._sink(typ, sink)))
 
     def _sink(self, typ: type[Message], sink: list | None):
@@ -255,7 +257,7 @@ def run_scenario(scenario: Scenario, opts: StackOptions, progress: ProgressFn | 
     for o in overrides:
         common += ["--set", o]
     sup.common_args = common
-    recorder = Recorder(session, robot_keys)
+    recorder = Recorder(session, robot_keys, poses=pose == LOCALIZER)
     bag = None
     if opts.record:
         from zenav.bag import BagWriter, Recorder as BagRecorder
