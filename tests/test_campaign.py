@@ -138,7 +138,7 @@ def test_a_campaign_compiles_the_services_kernels_before_its_first_run():
             "from services.planner import search as p\n"
             "for m in KERNEL_MODULES: importlib.import_module(m).warm_up()\n"
             "kernels = [d._nearest_gaps, f._points_inside, f._collision_time, r._cast, r._file_segments,\n"
-            "           b.histogram_bins, b.gap_positions, b.adjust_path,\n"
+            "           b.nearest_per_bin, b.nearest_ahead, b.gap_positions, b.adjust_path,\n"
             "           l.endpoint_distances, p.landmarks, p.astar, p.smooth]\n"
             "print([k.__name__ for k in kernels if k.stats.cache_misses or not k.stats.cache_hits])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=root)

@@ -77,11 +77,9 @@ def front_distance(points: np.ndarray, width: float, radius: float, horizon: flo
 
 
 def nearest_clearance(points: np.ndarray, radius: float) -> float:
-    """Edge clearance (m) of a circle of ``radius`` to the nearest point ahead of its centre (x > 0)."""
-    ahead = points[points[:, 0] > 0.0]
-    if len(ahead) == 0:
-        return math.inf
-    return float(np.sqrt((ahead * ahead).sum(axis=1).min())) - radius
+    """Edge clearance (m) of a circle of ``radius`` to the nearest point ahead of its centre (x > 0).
+    ``points``: finite N x 2 (:func:`finite_points`). Compiled: ``kernels.nearest_ahead``."""
+    return float(kernels.nearest_ahead(np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2))) - radius
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ import numpy as np
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
-from .common import EPS, clearances, cluster_distance
+from .common import clearances, cluster_distance
 
 _TWO_PI = 2.0 * math.pi
 SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
@@ -49,10 +49,16 @@ SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a co
 
 @dataclass
 class Histogram:
-    points: np.ndarray      # nearest point of each occupied bin, CCW from -pi (M x 2)
+    x: np.ndarray           # nearest point of each occupied bin, CCW from -pi: x (M)
+    y: np.ndarray           # and y (M)
     bearing: np.ndarray     # their bearings (M)
     rng: np.ndarray         # their distances (M)
     bins: np.ndarray        # their bin indices, increasing (M)
+
+    @property
+    def points(self) -> np.ndarray:
+        """The points, M x 2."""
+        return np.column_stack((self.x, self.y))
 
 
 @dataclass
@@ -72,37 +78,27 @@ class FstmResult:
         return self.chosen >= 0
 
 
-def distance_histogram(points: np.ndarray, cfg: BehaviorConfig, point_radius: float) -> Histogram:
-    """Nearest point per bearing bin. Each point covers the bins of a disk of ``point_radius`` (the
-    local map's cell size, from the LocalGrid message) around it, so the surface facing the robot hides what lies behind it even where
-    its points are sparser than the bins (else a far face would show through and split one obstacle)."""
-    r = np.hypot(points[:, 0], points[:, 1])
-    sel = (r <= cfg.gap_range) & (r > EPS)
-    p, r = points[sel], r[sel]
-    b = np.arctan2(p[:, 1], p[:, 0])
-    n = cfg.histogram_bins
-    half = np.arcsin(np.minimum(1.0, point_radius / np.maximum(r, point_radius)))
-    occupied, keep = kernels.histogram_bins(b, half, r, int(n))
-    return Histogram(points=p[keep], bearing=b[keep], rng=r[keep], bins=occupied)
+def distance_histogram(points: np.ndarray | PointSet, cfg: BehaviorConfig, point_radius: float) -> Histogram:
+    """Nearest point per bearing bin among the points within ``gap_range``. Each point covers the bins of
+    a disk of ``point_radius`` (the local map's cell size, from the LocalGrid message) around it, so the
+    surface facing the robot hides what lies behind it even where its points are sparser than the bins
+    (else a far face would show through and split one obstacle). Compiled: ``kernels.nearest_per_bin``."""
+    pset = points if isinstance(points, PointSet) else PointSet(points)
+    occupied, keep, bearing, rng = kernels.nearest_per_bin(pset.x, pset.y, float(cfg.gap_range),
+                                                           float(point_radius), int(cfg.histogram_bins))
+    return Histogram(x=pset.x[keep], y=pset.y[keep], bearing=bearing, rng=rng, bins=occupied)
 
 
 def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: RobotConfig
               ) -> tuple[np.ndarray, int]:
     """Candidate gap positions (x, y, theta) in front of the robot, and the number of clusters."""
-    m = len(hist.points)
-    if m == 0:
+    if len(hist.x) == 0:
         return np.empty((0, 3)), 0
     preferred, _ = clearances(cfg, robot)
-    pts = hist.points
-    xy, breaks = kernels.gap_positions(
-        np.ascontiguousarray(pts[:, 0], dtype=np.float64), np.ascontiguousarray(pts[:, 1], dtype=np.float64),
-        hist.bearing, hist.rng, hist.bins, int(cfg.histogram_bins), float(theta_goal),
+    gaps, breaks = kernels.gap_positions(
+        hist.x, hist.y, hist.bearing, hist.rng, hist.bins, int(cfg.histogram_bins), float(theta_goal),
         float(cluster_distance(cfg, robot)), float(cfg.wide_gap), float(preferred + cfg.min_margin))
-    if len(xy) == 0:
-        return np.empty((0, 3)), max(1, breaks)
-    theta = np.arctan2(xy[:, 1], xy[:, 0])
-    front = np.abs(theta) <= math.pi / 2 + EPS
-    return np.column_stack((xy[front], theta[front])), max(1, breaks)
+    return gaps, max(1, breaks)
 
 
 def gap_costs(theta: np.ndarray, theta_goal: float, theta_prev: float | None, cfg: BehaviorConfig) -> np.ndarray:
@@ -161,7 +157,7 @@ def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float
     """Steps 1-5 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
     is the local map's cell size (m)."""
     pset = PointSet(points)
-    hist = distance_histogram(pset.xy, cfg, point_radius)
+    hist = distance_histogram(pset, cfg, point_radius)
     gaps, clusters = find_gaps(hist, theta_goal, cfg, robot)
     costs = gap_costs(gaps[:, 2], theta_goal, theta_prev, cfg) if len(gaps) else np.empty(0)
     result = FstmResult(gaps=gaps, costs=costs, clusters=clusters)

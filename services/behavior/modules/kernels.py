@@ -1,7 +1,7 @@
-"""The loops of a behavior cycle, compiled with numba: FSTM's histogram binning (step 1 of
+"""The loops of a behavior cycle, compiled with numba: FSTM's distance histogram (step 1 of
 ``fstm.py``), gap positions (step 3) and path adjustment (step 5) with its final check, GTM's projection
-on the path and blocking check, the front distance, the filter of non-finite points, and CFM's lateral
-points and wall length.
+on the path and blocking check, the front distance, the filter of non-finite points, the nearest point ahead,
+and CFM's lateral points and wall length.
 
 The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py``, ``cfm.py`` and ``common.py``,
 whose wrappers are the only callers; these are plain loops over the points (no numpy call per step: a
@@ -29,18 +29,29 @@ OK, GOAL_INSIDE, PASSAGE, CANNOT_CLEAR, NO_PATH, LEFT_REGION = 0, 1, 2, 3, 4, 5
 
 
 @njit(cache=True)
-def histogram_bins(b, half, r, n):
-    """The nearest point (lowest range, ties: the earlier point) of each of ``n`` bearing bins, each
-    point covering the bins of [b - half, b + half]; returns (occupied bins increasing, their points)."""
+def nearest_per_bin(x, y, reach, point_radius, n):
+    """``fstm.distance_histogram``: of the points within ``reach`` (and not at the centre), the nearest
+    (lowest range, ties: the earlier point) in each of ``n`` bearing bins, each point covering the bins
+    of its bearing +- asin(point_radius / range). Returns (occupied bins increasing, the index of each
+    one's point, its bearing, its range)."""
     width = 2.0 * math.pi / n
     best = np.full(n, -1, np.int64)
-    for i in range(len(b)):
-        lo = int(math.floor((b[i] - half[i] + math.pi) / width))
-        count = min(int(math.floor((b[i] + half[i] + math.pi) / width)) - lo + 1, n)
+    bearing = np.empty(len(x))
+    rng = np.empty(len(x))
+    for i in range(len(x)):
+        r = math.hypot(x[i], y[i])
+        rng[i] = r
+        if not (r <= reach and r > EPS):
+            continue
+        b = math.atan2(y[i], x[i])
+        bearing[i] = b
+        half = math.asin(min(1.0, point_radius / max(r, point_radius)))
+        lo = int(math.floor((b - half + math.pi) / width))
+        count = min(int(math.floor((b + half + math.pi) / width)) - lo + 1, n)
         for c in range(count):
             k = (lo + c) % n
             j = best[k]
-            if j < 0 or r[i] < r[j]:
+            if j < 0 or r < rng[j]:
                 best[k] = i
     m = 0
     for k in range(n):
@@ -52,7 +63,21 @@ def histogram_bins(b, half, r, n):
         if best[k] >= 0:
             bins[m], keep[m] = k, best[k]
             m += 1
-    return bins, keep
+    return bins, keep, bearing[keep], rng[keep]
+
+
+@njit(cache=True)
+def nearest_ahead(points):
+    """``common.nearest_clearance`` before the radius: the distance to the nearest of ``points`` (N x 2)
+    with x > 0 (inf if none)."""
+    best = math.inf
+    for i in range(points.shape[0]):
+        x, y = points[i, 0], points[i, 1]
+        if x > 0.0:
+            d2 = x * x + y * y
+            if d2 < best:
+                best = d2
+    return math.sqrt(best)
 
 
 @njit(cache=True)
@@ -60,7 +85,8 @@ def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distan
     """``fstm.find_gaps`` up to the bearings of the gap positions: walking the histogram's points CCW,
     a break (gap) where neighbours are ``cluster_distance`` apart or half a turn of free bearings lies
     between them; a gap up to ``wide_gap`` offers its middle, a wider or open one its two sides (``side``
-    inside each edge) and the goal direction if it lies within. Returns (positions K x 2, breaks)."""
+    inside each edge) and the goal direction if it lies within. Returns (the positions in front,
+    |bearing| <= 90 deg, as K x 3 (x, y, bearing), breaks)."""
     m = len(px)
     two_pi = 2.0 * math.pi
     out = np.empty((3 * m, 2))
@@ -100,7 +126,14 @@ def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distan
             r = min(rp, rq)
             out[k, 0], out[k, 1] = r * math.cos(theta_goal), r * math.sin(theta_goal)
             k += 1
-    return out[:k], breaks
+    front = np.empty((k, 3))
+    f = 0
+    for i in range(k):
+        t = math.atan2(out[i, 1], out[i, 0])
+        if abs(t) <= math.pi / 2 + EPS:
+            front[f, 0], front[f, 1], front[f, 2] = out[i, 0], out[i, 1], t
+            f += 1
+    return front[:f], breaks
 
 
 @njit(cache=True, inline="always")
@@ -475,7 +508,7 @@ def lateral_nearest(points, lat_min, lat_max, horizon):
 
 
 #: every compiled kernel; ``k.py_func`` is its reference (the same source, interpreted)
-KERNELS = (histogram_bins, gap_positions, polyline_blocks, adjust_path, blocked_at, finite_rows, front_distance,
+KERNELS = (nearest_per_bin, nearest_ahead, gap_positions, polyline_blocks, adjust_path, blocked_at, finite_rows, front_distance,
            project_on, linked_extent, lateral_nearest)
 
 _warm = False
@@ -491,8 +524,9 @@ def warm_up() -> None:
     xy = np.array([[1.0, 0.1], [1.2, -0.3], [0.8, 0.5], [1.5, 0.0]])
     x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     r = np.hypot(x, y)
-    bins, keep = histogram_bins(np.arctan2(y, x), np.full(4, 0.05), r, 360)
-    gap_positions(x[keep], y[keep], np.arctan2(y, x)[keep], r[keep], bins, 360, 0.0, 0.55, 1.2, 0.37)
+    bins, keep, b, rk = nearest_per_bin(x, y, 3.0, 0.05, 360)
+    nearest_ahead(finite_rows(xy))
+    gap_positions(x[keep], y[keep], b, rk, bins, 360, 0.0, 0.55, 1.2, 0.37)
     adjust_path(2.0, 0.0, x, y, r, 0.35, 0.27, 0.25, 0.5, 0.55, 12)
     polyline_blocks(x, y, r, np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27)
     blocked_at(finite_rows(xy), np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27, 2.0)
