@@ -8,7 +8,7 @@ import pytest
 from schemas import Module, NavState
 from services.behavior import BehaviorCore
 from services.behavior.modules.cfm import contour_following, wall_length
-from services.behavior.modules.common import clearances, cluster_distance, polyline_distance
+from services.behavior.modules.common import clearances, cluster_distance, nearest_clearance, polyline_distance
 from services.behavior.modules import fstm, gtm, kernels
 from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
@@ -204,8 +204,12 @@ def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):
     lanes = [corridor() for _ in range(24)]
     passages = [contour_following(p, (math.cos(g), math.sin(g)), B, ROBOT) for p, g in lanes]
     assert 3 < sum(c is not None for c in passages) < len(lanes)           # both answers occur
+    clear = [nearest_clearance(p, ROBOT.radius) for p, _ in scenes + lanes] + [nearest_clearance(-p, 0.25)
+                                                                             for p, _ in scenes[:1]]
     for k in kernels.KERNELS:
         monkeypatch.setattr(kernels, k.__name__, k.py_func)
+    assert [nearest_clearance(p, ROBOT.radius) for p, _ in scenes + lanes] + [nearest_clearance(-p, 0.25)
+                                                                            for p, _ in scenes[:1]] == clear
     for (p, g), c in zip(scenes, compiled):
         i = free_space_tracking(p, g, None, B, ROBOT, CELL)
         assert i.chosen == c.chosen and i.bends == c.bends and np.allclose(i.gaps, c.gaps)
