@@ -32,14 +32,16 @@ def test_points_inside_a_square():
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), min_size=1, max_size=60),
-       st.floats(-0.6, 0.6), st.one_of(st.just(0.0), st.floats(-1.5, 1.5)), st.integers(1, 3))
-def test_the_footprint_kernels_answer_as_their_code_run_uncompiled(points, v, w, n):
+       st.floats(-0.6, 0.6), st.one_of(st.just(0.0), st.floats(-1.5, 1.5)), st.integers(1, 3),
+       st.floats(-1.2, 1.2), st.floats(-2.0, 2.0), st.floats(0.1, 25.0), st.floats(0.1, 25.0),
+       st.one_of(st.just(math.inf), st.floats(0.0, 2.0)))
+def test_the_footprint_kernels_answer_as_their_code_run_uncompiled(points, v, w, n, v0, w0, accel, alpha, reach):
     from navlib import footprint
 
     fp = np.asarray(CFG.robot.footprint_polygon(), float)
     pts = np.array(points, float).reshape(-1, 2)
     assert np.array_equal(footprint._points_inside(fp, pts), footprint._points_inside.py_func(fp, pts))
-    args = (fp, pts, v, w, 30, 0.5, n)
+    args = (fp, pts, v0, w0, v, w, accel, alpha, 30, reach, 0.5, n)
     assert footprint._collision_time(*args) == footprint._collision_time.py_func(*args)
 
 
@@ -67,6 +69,35 @@ def test_collision_time_is_the_first_rollout_pose_that_touches(points, v, w, n):
     times = [k * ROLLOUT_STEP for k in range(int(math.ceil(horizon / ROLLOUT_STEP)) + 1)]
     first = next((t for t in times if _hits_at(fp, pts, v, w, t) >= n), None)
     assert t_c == first
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1.5, 1.5), st.floats(-1.5, 1.5)), max_size=60),
+       st.floats(-0.6, 0.6), st.one_of(st.just(0.0), st.floats(-1.5, 1.5)), st.floats(-1.0, 1.0),
+       st.floats(-2.0, 2.0))
+def test_a_base_that_gets_to_its_command_at_once_rolls_out_the_command_arc(points, v, w, v0, w0):
+    """With unbounded accelerations the measured start does not matter: the rollout is the command's arc."""
+    fp = np.asarray(CFG.robot.footprint_polygon(), float)
+    pts = np.array(points, float).reshape(-1, 2)
+    assert collision_time(fp, pts, v, w, 1.5, 1, start=(v0, w0)) == collision_time(fp, pts, v, w, 1.5, 1)
+
+
+@pytest.mark.parametrize("gap, hit", [(0.55, True), (0.65, False)])
+def test_a_braking_base_rolls_out_its_stopping_distance(gap, hit):
+    """From 1 m/s, commanded to stop, braking at 0.8 m/s^2: it covers v^2 / 2a = 0.625 m, the distance the
+    rollout reports, and touches a point 0.55 m ahead of its front edge, not one at 0.65 m."""
+    from navlib.footprint import rollout
+
+    fp = np.asarray(CFG.robot.footprint_polygon(), float)
+    ahead = np.array([[fp[:, 0].max() + gap, 0.0]])
+    t_c, clear = rollout(fp, ahead, 0.0, 0.0, 5.0, 1, start=(1.0, 0.0), accel=(0.8, 1.0))
+    assert (t_c is not None) == hit
+    if hit:
+        assert gap - 0.05 <= clear <= gap            # the last clear pose: within one step of the point
+    else:
+        assert clear == pytest.approx(1.0 / (2 * 0.8), abs=1e-9)
+        assert collision_time(fp, ahead, 0.0, 0.0, 5.0, 1) is None    # at once: it stops where it is
+        assert collision_time(fp, ahead, 1.0, 0.0, 5.0, 1) is not None   # not braking: it gets there
 
 
 def test_swept_zone_reaches_ahead_by_the_distance():
