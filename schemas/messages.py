@@ -180,7 +180,9 @@ class LocalGrid(Message):
     """The egocentric local grid map (Tables 1-2): occupied points in the base frame of ``origin``.
 
     ``origin`` is the odom pose the map was made at; ``scan_seq`` is the seq of the scan it answers
-    (lockstep uses it). ``ages`` is the time since each point was last seen by the laser."""
+    (lockstep uses it). ``ages`` is the time since each point was last seen by the laser. ``linear`` and
+    ``angular`` are the base's measured speeds at ``stamp`` (odometry's), None where no odometry came:
+    a behavior that knows how fast the base really goes checks what it sweeps while it gets to a command."""
 
     default_frame: ClassVar[str] = "base"
     origin: Pose
@@ -189,6 +191,8 @@ class LocalGrid(Message):
     points: Points2
     ages: Annotated[np.ndarray, Array("<f4", (None,))] | None = None
     scan_seq: Annotated[int, Field(ge=-1)] = -1
+    linear: Finite | None = None        # m/s
+    angular: Finite | None = None       # rad/s
 
     @field_validator("ages")
     @classmethod

@@ -636,6 +636,54 @@ def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
     assert safe_turn(post, -2.0, B.model_copy(update={"turn_check": 0.05}), robot) == -2.0
 
 
+def test_a_rolling_base_checks_the_turn_it_will_really_make():
+    """The Pioneer at 0.5 m/s, told to turn on the spot, brakes at 0.3 m/s^2 while it turns: it rolls
+    0.42 m first. A wall across its way 0.3 m beyond its front edge is out of reach of its corners turning
+    on the spot (nothing within 0.33 m: it turns as asked) but not of the base that is still rolling (no
+    turn either way); standing, or with the wall beyond the rolling distance, it turns."""
+    from services.behavior.modules.common import safe_turn
+    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
+    b, robot = cfg.behavior, cfg.robot
+    front = max(x for x, _ in robot.footprint)
+    wall = lambda gap: np.column_stack([np.full(25, front + gap), np.linspace(-0.6, 0.6, 25)])   # noqa: E731
+    rolled = 0.5 ** 2 / (2 * robot.max_linear_accel)
+    assert safe_turn(wall(0.3), 2.0, b, robot) == 2.0
+    assert safe_turn(wall(0.3), 2.0, b, robot, start=(0.5, 0.0)) == 0.0
+    assert safe_turn(wall(0.3), 2.0, b, robot, start=(0.0, 0.0)) == 2.0
+    assert safe_turn(wall(rolled - 0.03), 2.0, b, robot, start=(0.5, 0.0)) == 0.0
+    assert safe_turn(wall(rolled + b.min_margin + 0.03), 2.0, b, robot, start=(0.5, 0.0)) == 2.0
+
+
+def test_a_rolling_base_does_not_swing_into_a_door_it_cannot_brake_for():
+    """The Pioneer at 1 m/s in a 1.2 m corridor passes a 0.9 m door on its left, the target through it.
+    Taken as obeying at once, the turn toward the door is clear; rolled out from 1 m/s at its 0.3 m/s^2
+    and 1.75 rad/s^2 it swings into the far jamb. With the measured start it drives on straight (and can
+    stop after the horizon: the rollout braking to a stop stays clear); a base that brakes at 20 m/s^2
+    from the same start turns toward the door."""
+    from navlib.footprint import rollout
+    from services.behavior.modules.common import check_polygon, front_distance, nearest_clearance, steer, \
+        strip_width
+    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
+    b, robot = cfg.behavior, cfg.robot
+
+    def wall(x0, x1, y0, y1, n):
+        return np.column_stack([np.linspace(x0, x1, n), np.linspace(y0, y1, n)])
+    pts = np.vstack([wall(-1, 1.3, 0.6, 0.6, 40), wall(2.2, 4, 0.6, 0.6, 40), wall(1.3, 1.3, 0.6, 2.0, 20),
+                     wall(2.2, 2.2, 0.6, 2.0, 20), wall(-1, 4, -0.6, -0.6, 80)])
+    front = front_distance(pts, strip_width(b, robot), robot.radius, 3.0)
+    clearance = nearest_clearance(pts, robot.radius)
+    start, accel = (1.0, 0.0), (robot.max_linear_accel, robot.max_angular_accel)
+    poly = check_polygon(pts, b, robot)
+    instant = steer((1.5, 1.2), front, clearance, pts, b, robot)
+    assert instant.angular > 0.0
+    assert rollout(poly, pts, instant.linear, instant.angular, 3.0, 1, start, accel)[0] is not None
+    rolling = steer((1.5, 1.2), front, clearance, pts, b, robot, start=start)
+    assert rolling.linear > 0.0 and rolling.angular == 0.0
+    assert rollout(poly, pts, rolling.linear, rolling.angular, 10.0, 1, start, accel, brake_after=1.0)[0] is None
+    hard = robot.model_copy(update={"max_linear_accel": 20.0})
+    assert steer((1.5, 1.2), front, clearance, pts, b, hard, start=start).angular > 0.0
+
+
 def test_a_footprint_that_cannot_turn_on_the_spot_stops_instead():
     """The goal to the right, posts 0.31 m out to the left at 25 and 155 deg (off the path): turning
     right would swing the Jackal-sized box's front-left corner (40 deg, 0.333 m) into one, turning left its

@@ -28,14 +28,14 @@ from pathlib import Path
 
 import numpy as np
 
-from schemas import MESSAGE_FOR_KEY, Goal, Keys, LaserScan, LocalGrid, Message, MessageError, Pose, keys
+from schemas import MESSAGE_FOR_KEY, Goal, Keys, LaserScan, LocalGrid, Message, MessageError, keys
 from services.behavior.controller import CONTROLLERS
 from services.local_map.core import LocalMapCore
-from services.local_map.service import MAX_PENDING_SCANS
-from services.behavior.service import MAX_PENDING_GRIDS, POSE_WAIT
+from services.local_map.service import MAX_PENDING_SCANS, NO_ODOMETRY, make_grid, odom_state
+from services.behavior.service import MAX_PENDING_GRIDS, POSE_WAIT, grid_velocity
 from services.ros2_bridge import core as ros
 from services.runtime.config import NavConfig
-from services.runtime.sync import StampMatcher, interpolate_pose
+from services.runtime.sync import StampMatcher, interpolate_odom, interpolate_pose
 
 RAW_PREFIX = "/zenav/"
 #: ROS topic of each stream in a bag (the bridge's defaults; a stream the bridge turns off is still recorded)
@@ -198,8 +198,8 @@ def replay(contents: BagContents, cfg: NavConfig, controller: str | None = None,
     """Decisions of the local_map and behavior cores on a recording's scans, in order."""
     lm = LocalMapCore(cfg.local_map, cfg.robot)
     behavior = CONTROLLERS[controller or cfg.behavior.controller](cfg, lambda pose, obstacles: None)
-    scans: StampMatcher = StampMatcher(cfg.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_pose,
-                                       fallback=(0.0, 0.0, 0.0))
+    scans: StampMatcher = StampMatcher(cfg.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_odom,
+                                       fallback=NO_ODOMETRY)
     grids: StampMatcher = StampMatcher(POSE_WAIT, MAX_PENDING_GRIDS, interpolate=interpolate_pose)
     have_pose = keys.POSE in contents.source
     current: dict[str, Goal | None] = {"goal": None}
@@ -210,15 +210,12 @@ def replay(contents: BagContents, cfg: NavConfig, controller: str | None = None,
         behavior.set_goal(g.pose.as_tuple(), g.tolerance, g.id)
 
     def decide(grid: LocalGrid, pose) -> None:
-        d = behavior.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64), grid.resolution)
+        d = behavior.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64), grid.resolution,
+                          grid_velocity(grid))
         out.append(Replayed(grid.scan_seq, grid.stamp, d.module.value, d.linear, d.angular))
 
-    def grid_for(scan: LaserScan, pose) -> None:
-        lm.process(scan.stamp, pose, scan.ranges, scan.angles, scan.range_min, scan.range_max,
-                   scan.sensor_pose.as_tuple())
-        g = LocalGrid(stamp=scan.stamp, seq=scan.seq, origin=Pose(x=pose[0], y=pose[1], yaw=pose[2]),
-                      resolution=cfg.local_map.resolution, size=cfg.local_map.size, points=lm.points(),
-                      ages=lm.ages(), scan_seq=scan.seq)
+    def grid_for(scan: LaserScan, state) -> None:
+        g = make_grid(lm, scan, state, cfg.local_map)
         for ready, p in grids.add_primary(g.stamp, g):
             decide(ready, p)
 
@@ -229,7 +226,7 @@ def replay(contents: BagContents, cfg: NavConfig, controller: str | None = None,
             for s, p in scans.add_primary(msg.stamp, msg):
                 grid_for(s, p)
         elif suffix == keys.ODOM:
-            for s, p in scans.add_secondary(msg.stamp, msg.pose.as_tuple()):
+            for s, p in scans.add_secondary(msg.stamp, odom_state(msg)):
                 grid_for(s, p)
             if not have_pose:
                 for g, p in grids.add_secondary(msg.stamp, msg.pose.as_tuple()):

@@ -70,8 +70,9 @@ class PathFollower(GoalHolder):
         raise NotImplementedError
 
     def step(self, stamp: float, pose: tuple[float, float, float], points: np.ndarray,
-             resolution: float) -> Decision:
-        """One decision; ``resolution`` is part of the controller contract, unused by these methods."""
+             resolution: float, velocity: tuple[float, float] | None = None) -> Decision:
+        """One decision; ``resolution`` is part of the controller contract, unused by these methods.
+        ``velocity`` (the base's measured speeds) too: these methods command as if the base obeyed at once."""
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         pts = finite_points(points)
         pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= self.p.points_range]

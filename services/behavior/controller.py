@@ -42,9 +42,9 @@ class Controller(Protocol):
         """Stop navigating (IDLE)."""
 
     def step(self, stamp: float, pose: tuple[float, float, float], points: np.ndarray,
-             resolution: float) -> Decision:
+             resolution: float, velocity: tuple[float, float] | None = None) -> Decision:
         """One decision on the local map ``points`` (base frame, N x 2, cell size ``resolution`` m) at the
-        robot's map ``pose`` at ``stamp`` (s)."""
+        robot's map ``pose`` at ``stamp`` (s); ``velocity``: the base's measured (v, w) then, if known."""
 
 
 CONTROLLERS: dict[str, type[Controller]] = {"kang2008": BehaviorCore, "dwa": DWACore,

@@ -65,6 +65,7 @@ class BehaviorCore(GoalHolder):
         self.replanner = replanner
         self.front_horizon = max(self.b.gap_range, self.b.front_trigger, self.b.slow_distance)
         warm_up()                  # compile (or load) the numba kernels now, not in the first cycle
+        self._start: tuple[float, float] | None = None    # the base's measured (v, w) this cycle
         self.clear_goal()
 
     # --- inputs ----------------------------------------------------------------------------------------
@@ -94,9 +95,12 @@ class BehaviorCore(GoalHolder):
 
     # --- the cycle -------------------------------------------------------------------------------------
     def step(self, stamp: float, pose: tuple[float, float, float], points: np.ndarray,
-             resolution: float) -> Decision:
-        """One decision on the local map ``points`` (base frame, N x 2) of cell size ``resolution`` (m)."""
+             resolution: float, velocity: tuple[float, float] | None = None) -> Decision:
+        """One decision on the local map ``points`` (base frame, N x 2) of cell size ``resolution`` (m).
+        ``velocity``: the base's measured (v, w) at ``stamp`` (odometry), if known: a footprint robot's
+        turn and arc checks roll out from it at the acceleration limits (``modules/common.py``, steer)."""
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        self._start = None if velocity is None else (float(velocity[0]), float(velocity[1]))
         pts = finite_points(points)
         previous = self.module
         front = front_distance(pts, strip_width(self.b, self.robot), self.robot.radius, self.front_horizon)
@@ -212,16 +216,17 @@ class BehaviorCore(GoalHolder):
         turn = self.robot.max_angular * self.b.recovery_turn_rate
         if stamp < self._backoff_until and backoff_room(pts, BACKOFF_MIN, self.b, self.robot) < BACKOFF_MIN:
             self._backoff_until = -math.inf            # something behind now: stop backing up
-        if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot) == 0.0:
+        if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot, self._start) == 0.0:
             self._rotate_until = -math.inf             # a corner would touch a point either way: stop turning
         if stamp < self._backoff_until:                # recovery: back straight up, out of the wedge
             command = Command(-self._backoff_speed(), 0.0)
             reason = f"recovery: backing up ({self._backoff_until - stamp:.1f} s left); " + reason
         elif stamp < self._rotate_until:               # recovery: turn on the spot to look around
-            command = Command(0.0, safe_turn(pts, turn, self.b, self.robot))
+            command = Command(0.0, safe_turn(pts, turn, self.b, self.robot, self._start))
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
-            command = STOP if target is None else steer(target, front, clearance, pts, self.b, self.robot)
+            command = STOP if target is None else steer(target, front, clearance, pts, self.b, self.robot,
+                                                        start=self._start)
             # Circles only: a box's front distance is at stop_distance when a point is at its front edge,
             # and turning away from it advances that half of the edge into it (safe_turn refuses the turn).
             # Before the arc check (steer), a box that did turn away arced back and swung a corner into
@@ -234,9 +239,10 @@ class BehaviorCore(GoalHolder):
                     command = steer((math.cos(turn), math.sin(turn)), front, clearance, pts, self.b, self.robot)
                     reason = f"blocked at the side: turning {math.degrees(turn):+.0f} deg to clear it; " + reason
             if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
-                w = safe_turn(pts, command.angular, self.b, self.robot)
+                w = safe_turn(pts, command.angular, self.b, self.robot, self._start)
                 if w == 0.0:
-                    command = steer(target, front, clearance, pts, self.b, self.robot, in_place=False)
+                    command = steer(target, front, clearance, pts, self.b, self.robot, in_place=False,
+                                    start=self._start)
                     if command.linear <= 0.0:          # the target is behind: an arc would be a turn too
                         command = STOP
                     reason = ("no room to turn on the spot: " + ("turning on an arc; " if command.linear > 0.0
@@ -295,7 +301,8 @@ class BehaviorCore(GoalHolder):
             elif step == "rotate":
                 if self.module == Module.WM:           # WM is waiting for the obstacle to move: it does not turn
                     return False
-                if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot) == 0.0:
+                if safe_turn(pts, self.robot.max_angular * self.b.recovery_turn_rate, self.b, self.robot,
+                             self._start) == 0.0:
                     continue                           # no room to turn: the next step (replan) now
                 self._rotate_until = stamp + self.b.recovery_turn_time
             self._tried.append(step)

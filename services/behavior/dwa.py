@@ -89,8 +89,9 @@ class DWACore(GoalHolder):
 
     # --- the cycle -------------------------------------------------------------------------------------
     def step(self, stamp: float, pose: tuple[float, float, float], points: np.ndarray,
-             resolution: float) -> Decision:
-        """One decision; ``resolution`` (the local map's cell) is part of the controller contract, unused here."""
+             resolution: float, velocity: tuple[float, float] | None = None) -> Decision:
+        """One decision; ``resolution`` (the local map's cell) is part of the controller contract, unused here.
+        ``velocity`` (the base's measured speeds) too: the window centres on the last command, as before."""
         pose = (float(pose[0]), float(pose[1]), float(pose[2]))
         pts = finite_points(points)
         pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= self.p.points_range]

@@ -25,6 +25,11 @@ MAX_PENDING_GRIDS = 10   # grids held while waiting for their pose: 1 s of local
 PoseT = tuple[float, float, float]
 
 
+def grid_velocity(grid: LocalGrid) -> tuple[float, float] | None:
+    """The base's measured (v, w) a grid carries, or None (a map made without odometry)."""
+    return None if grid.linear is None or grid.angular is None else (grid.linear, grid.angular)
+
+
 class BehaviorService:
     def __init__(self, node: Node, controller: str | None = None):
         self.node = node
@@ -122,7 +127,7 @@ class BehaviorService:
             self.resume_plan(pose)
         try:
             d: Decision = self.core.step(grid.stamp, pose, np.asarray(grid.points, dtype=np.float64),
-                                         grid.resolution)
+                                         grid.resolution, grid_velocity(grid))
         except Exception:
             # A bug in the core must not leave the base running on its last command, nor stall lockstep:
             # answer this grid with a stop, say why, and try again on the next one.

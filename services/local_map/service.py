@@ -10,11 +10,29 @@ message answers each scan, carrying its ``scan_seq``.
 from __future__ import annotations
 
 from schemas import LaserScan, LocalGrid, Odometry, Pose, keys
-from services.runtime import Node, StampGate, StampMatcher, interpolate_pose, run_service, service_parser
+from services.runtime import Node, StampGate, StampMatcher, interpolate_odom, run_service, service_parser
+from services.runtime.config import LocalMapConfig
 
 from .core import LocalMapCore
 
 MAX_PENDING_SCANS = 20
+NO_ODOMETRY = (0.0, 0.0, 0.0, None, None)   # a laser alone: the map is made at the odom origin, speeds unknown
+
+
+def odom_state(msg: Odometry) -> tuple:
+    """What a scan is matched with: (x, y, yaw, linear, angular) of the odometry (``interpolate_odom``)."""
+    return (msg.pose.x, msg.pose.y, msg.pose.yaw, msg.linear, msg.angular)
+
+
+def make_grid(core: LocalMapCore, scan: LaserScan, state: tuple, cfg: LocalMapConfig) -> LocalGrid:
+    """The scan into the map at the odometry ``state`` (:func:`odom_state`), and the grid to publish: the
+    map in the base frame of that pose, with the base's measured speeds then."""
+    x, y, yaw, linear, angular = state
+    core.process(scan.stamp, (x, y, yaw), scan.ranges, scan.angles, scan.range_min, scan.range_max,
+                 scan.sensor_pose.as_tuple())
+    return LocalGrid(stamp=scan.stamp, seq=scan.seq, origin=Pose(x=x, y=y, yaw=yaw), resolution=cfg.resolution,
+                     size=cfg.size, points=core.points(), ages=core.ages(), scan_seq=scan.seq, linear=linear,
+                     angular=angular)
 
 
 class LocalMapService:
@@ -22,9 +40,8 @@ class LocalMapService:
         self.node = node
         cfg = node.config
         self.core = LocalMapCore(cfg.local_map, cfg.robot)
-        # No odometry at all (a laser alone): the map is made at the odom origin.
         self.sync: StampMatcher[LaserScan, tuple] = StampMatcher(
-            cfg.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_pose, fallback=(0.0, 0.0, 0.0))
+            cfg.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_odom, fallback=NO_ODOMETRY)
         # A scan stamped far from odometry's clock is refused and counted: one stamped 0 must not wipe the
         # map (stamps going back = a restart), one stamped 1e12 must not hold the queue waiting for odometry.
         self.gate = StampGate(cfg.local_map.max_stamp_lag, cfg.local_map.max_stamp_lead)
@@ -35,24 +52,16 @@ class LocalMapService:
 
     def on_odom(self, msg: Odometry) -> None:
         self.gate.reference(msg.stamp)
-        for scan, pose in self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()):
-            self.process(scan, pose)
+        for scan, state in self.sync.add_secondary(msg.stamp, odom_state(msg)):
+            self.pub.put(make_grid(self.core, scan, state, self.node.config.local_map))
 
     def on_scan(self, scan: LaserScan) -> None:
         why = self.gate.check(scan.stamp)
         if why:
             self.node.reject(keys.SCAN, f"stamp {scan.stamp:.3f} {why} the odometry clock {self.gate.clock:.3f}")
             return
-        for ready, pose in self.sync.add_primary(scan.stamp, scan):
-            self.process(ready, pose)
-
-    def process(self, scan: LaserScan, pose: tuple[float, float, float]) -> None:
-        self.core.process(scan.stamp, pose, scan.ranges, scan.angles, scan.range_min, scan.range_max,
-                          scan.sensor_pose.as_tuple())
-        cfg = self.node.config.local_map
-        self.pub.put(LocalGrid(stamp=scan.stamp, seq=scan.seq, origin=Pose(x=pose[0], y=pose[1], yaw=pose[2]),
-                               resolution=cfg.resolution, size=cfg.size, points=self.core.points(),
-                               ages=self.core.ages(), scan_seq=scan.seq))
+        for ready, state in self.sync.add_primary(scan.stamp, scan):
+            self.pub.put(make_grid(self.core, ready, state, self.node.config.local_map))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,7 +9,8 @@ from importlib import import_module
 
 _EXPORTS = {
     "ConfigError": "config", "NavConfig": "config", "load_config": "config",
-    "StampBuffer": "sync", "StampGate": "sync", "StampMatcher": "sync", "interpolate_pose": "sync",
+    "StampBuffer": "sync", "StampGate": "sync", "StampMatcher": "sync", "interpolate_odom": "sync",
+    "interpolate_pose": "sync",
     "Node": "node", "QueryError": "node", "StopFlag": "node", "TypedPublisher": "node",
     "add_common_args": "node", "run_service": "node", "service_parser": "node", "setup_logging": "node",
     "DEFAULT_ENDPOINT": "zconfig", "ZenohOptions": "zconfig", "add_zenoh_args": "zconfig",

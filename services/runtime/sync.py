@@ -79,6 +79,12 @@ def interpolate_pose(a: tuple[float, float, float], b: tuple[float, float, float
     return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * dyaw)
 
 
+def interpolate_odom(a: tuple, b: tuple, f: float) -> tuple:
+    """(x, y, yaw, linear, angular) odometry states: the pose as :func:`interpolate_pose`, the speeds
+    linearly."""
+    return (*interpolate_pose(a, b, f), a[3] + f * (b[3] - a[3]), a[4] + f * (b[4] - a[4]))
+
+
 class StampMatcher(Generic[M, T]):
     """Pairs each message of a primary stream with the value of a secondary stream at its stamp.
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from navlib.footprint import ROLLOUT_STEP, collision_time, grown, points_inside
+from navlib.footprint import ROLLOUT_STEP, collision_time, grown, points_inside, rollout
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -121,22 +121,46 @@ ARC_TURNS = (1.0, 0.5, 0.25, 0.0)   # fractions of the law's w tried, widest tur
 
 
 def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float, cfg: BehaviorConfig,
-              robot: RobotConfig, poly: np.ndarray | None = None) -> float:
+              robot: RobotConfig, poly: np.ndarray | None = None,
+              start: tuple[float, float] | None = None) -> float:
     """How far (m, up to ``horizon``) the footprint polygon (:func:`check_polygon`: grown by ``min_margin``)
     drives along the arc of (linear > 0, angular) before it would touch a point: the last clear pose of the
-    shared rollout (``navlib.footprint.collision_time``, a pose every 0.05 s), so never more than is clear.
+    shared rollout (``navlib.footprint.rollout``, a pose every 0.05 s), so never more than is clear.
     A box's corners swing outside the straight strip on an arc: this is what they sweep. ``poly``: that
-    polygon when the caller has it already (:func:`steer` checks several arcs on the same points)."""
-    near = within(points, horizon + robot.radius + cfg.min_margin)
+    polygon when the caller has it already (:func:`steer` checks several arcs on the same points).
+
+    ``start``: the base's measured (v, w). The rollout then goes from it to the command at
+    ``robot.max_linear_accel`` / ``max_angular_accel``, drives ``horizon`` and brakes to a stop: a
+    command is clear only if the base can still stop after it (a Pioneer at 1 m/s braking at 0.3 m/s^2
+    needs 1.7 m). Blocked, the free length is the contact's distance less that braking distance."""
+    stop = 0.0 if start is None else braking_distance(max(abs(start[0]), linear), robot.max_linear_accel)
+    near = within(points, horizon + stop + robot.radius + cfg.min_margin)
     if len(near) == 0:
         return horizon
     poly = check_polygon(near, cfg, robot) if poly is None else poly
-    t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
-    return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
+    if start is None:
+        t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
+        return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
+    # time to get to the command, drive the horizon at it (a 0.1 m/s creep: 10 s) and stop, bounded
+    a, alpha = robot.max_linear_accel, robot.max_angular_accel
+    t_max = (abs(start[0] - linear) + max(abs(start[0]), linear)) / a + horizon / max(linear, 0.1) + \
+        (abs(start[1]) + abs(angular)) / alpha
+    t_c, clear = rollout(poly, near, linear, angular, min(t_max, MAX_ROLLOUT), 1, start, (a, alpha), horizon)
+    return horizon if t_c is None else max(0.0, min(horizon - 2.0 * EPS, clear - stop))
+
+
+MAX_ROLLOUT = 10.0      # s; the longest rollout of a measured start (ours: a Pioneer stops from 1.2 m/s in 4 s)
+
+
+def braking_distance(speed: float, decel: float) -> float:
+    """m a base at ``speed`` covers braking at ``decel`` to a stop."""
+    return speed * speed / (2.0 * decel) if decel > 0.0 else math.inf
+
 
 
 def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: float, points: np.ndarray,
-          cfg: BehaviorConfig, robot: RobotConfig, in_place: bool = True) -> Command:
+          cfg: BehaviorConfig, robot: RobotConfig, in_place: bool = True,
+          start: tuple[float, float] | None = None) -> Command:
     """:func:`drive_to` for a footprint polygon, whose corners swing outside the straight strip on an arc
     (ours: issue 11, items 3 and 5). The law's arc is rolled out up to ``min(front, slow_distance)``;
     if a corner would touch a point on it, the robot turns less (``ARC_TURNS`` of w, the widest clear
@@ -144,16 +168,21 @@ def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: flo
     blocked, v comes from the longest one's free length, checked again as the arc tightens (up to
     ``ARC_ITERATIONS`` times; unsettled, the robot only turns, through ``safe_turn``, or stops if it may
     not turn on the spot). A circle sweeps on an arc what its strip covers, near enough: it keeps
-    :func:`drive_to` (and every circle run of the suites). ``points``: finite N x 2, base frame."""
+    :func:`drive_to` (and every circle run of the suites). ``points``: finite N x 2, base frame.
+    ``start``: the base's measured (v, w) (odometry), when known: each arc is then rolled out from it to
+    the command at the robot's acceleration limits (:func:`arc_front`), not as if the base obeyed at once."""
     command = drive_to(target, front, clearance, cfg, robot, in_place)
     if not robot.footprint or command.linear <= 0.0 or command.angular == 0.0:
         return command
     horizon = min(front, cfg.slow_distance)
-    near = within(points, horizon + robot.radius + cfg.min_margin)   # every arc below stays within horizon
+    # every arc below stays within horizon, and the braking after it (a measured start)
+    reach = horizon + (0.0 if start is None else
+                       braking_distance(max(abs(start[0]), command.linear), robot.max_linear_accel))
+    near = within(points, reach + robot.radius + cfg.min_margin)
     poly = check_polygon(near, cfg, robot)
     longest, w = -1.0, command.angular
     for fraction in ARC_TURNS:
-        arc = arc_front(near, command.linear, command.angular * fraction, horizon, cfg, robot, poly)
+        arc = arc_front(near, command.linear, command.angular * fraction, horizon, cfg, robot, poly, start)
         if arc >= horizon - EPS:
             return Command(command.linear, command.angular * fraction)
         if arc > longest + EPS:
@@ -163,7 +192,7 @@ def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: flo
         v = drive_to(target, used, clearance, cfg, robot, in_place).linear
         if v <= 0.0:
             break
-        arc = arc_front(near, v, w, used, cfg, robot, poly)
+        arc = arc_front(near, v, w, used, cfg, robot, poly, start)
         if arc >= used - EPS:
             return Command(v, w)
         used = arc
@@ -242,16 +271,22 @@ def within(points: np.ndarray, reach: float) -> np.ndarray:
     return points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
 
 
-def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig) -> float:
+def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig,
+              start: tuple[float, float] | None = None) -> float:
     """The angular speed to turn on the spot with: ``w`` if the footprint (:func:`check_polygon`: grown by
-    ``min_margin``) stays clear of every point while turning that way for ``turn_check`` seconds, else ``-w`` if the other way
-    is clear, else 0 (a corner would touch a point either way). A circle, or a robot with nothing inside
-    its turning circle, turns as asked."""
-    if w == 0.0 or room_to_turn(points, cfg, robot):
+    ``min_margin``) stays clear of every point while turning that way for ``turn_check`` seconds, else ``-w``
+    if the other way is clear, else 0 (a corner would touch a point either way). A circle, or a robot with
+    nothing inside its turning circle, turns as asked. ``start``: the base's measured (v, w); a base still
+    rolling (|v| above ``EPS``) is rolled out from it, braking at ``robot.max_linear_accel``, for
+    ``turn_check`` plus its time to stop: what it sweeps is an arc, not the spot."""
+    rolling = start is not None and abs(start[0]) > EPS
+    if w == 0.0 or not robot.footprint or (not rolling and room_to_turn(points, cfg, robot)):
         return w
     poly = check_polygon(points, cfg, robot)
+    horizon = cfg.turn_check + (abs(start[0]) / robot.max_linear_accel if rolling else 0.0)
+    accel = (robot.max_linear_accel, robot.max_angular_accel)
     for cand in (w, -w):
-        if collision_time(poly, points, 0.0, cand, cfg.turn_check, 1) is None:
+        if collision_time(poly, points, 0.0, cand, horizon, 1, start if rolling else None, accel) is None:
             return cand
     return 0.0
 
