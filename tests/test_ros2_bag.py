@@ -68,6 +68,15 @@ def test_recording_never_overwrites(tmp_path):
         bag.BagWriter(tmp_path / "rec", load_config())
 
 
+def test_a_recording_named_like_a_ros1_bag_is_refused_before_it_starts(tmp_path):
+    with pytest.raises(ValueError, match="without the .bag suffix"):
+        bag.BagWriter(tmp_path / "run.bag", load_config())
+    assert not (tmp_path / "run.bag").exists()
+    from zenav.cli import main
+    assert main(["up", "--record", str(tmp_path / "run.bag")]) == 2
+    assert not (tmp_path / "run.bag").exists()
+
+
 def test_shipped_run_replays_to_its_recorded_decisions():
     cfg = load_config()
     contents = bag.read_bag(SHIPPED, cfg)

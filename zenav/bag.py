@@ -53,6 +53,16 @@ def _qos(latched: bool):
                 avoid_ros_namespace_conventions=False)]
 
 
+def check_bag_path(path: Path) -> None:
+    """Refuse a recording's folder before anything is started: one that exists (FileExistsError), or one
+    named ``*.bag`` (ValueError: rosbags, and so ``zenav play``, read that name as a ROS 1 bag file)."""
+    if path.exists():
+        raise FileExistsError(f"{path} exists; a recording never overwrites one")
+    if path.suffix == ".bag":
+        raise ValueError(f"{path}: a rosbag2 folder named *.bag is read back as a ROS 1 bag; "
+                         f"name it without the .bag suffix (e.g. {path.with_suffix('')})")
+
+
 class BagWriter:
     """Writes zenav messages (key suffix + msgpack payload) into a rosbag2/MCAP directory. Thread-safe."""
 
@@ -60,8 +70,7 @@ class BagWriter:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         self.path = Path(path)
-        if self.path.exists():
-            raise FileExistsError(f"{self.path} exists; a recording never overwrites one")
+        check_bag_path(self.path)
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self.to_ros = ros.ToRos(cfg.ros2_bridge, cfg.robot)

@@ -36,6 +36,13 @@ def cmd_up(args: argparse.Namespace) -> int:
     except scenario_mod.ScenarioError as exc:
         print(f"zenav up: {exc}", file=sys.stderr)
         return 2
+    if args.record:
+        from zenav.bag import check_bag_path
+        try:
+            check_bag_path(Path(args.record))
+        except (FileExistsError, ValueError) as exc:
+            print(f"zenav up: --record {exc}", file=sys.stderr)
+            return 2
     out = Path(args.out)
     ros2_args = None
     if args.ros2:
@@ -152,7 +159,7 @@ def cmd_record(args: argparse.Namespace) -> int:
 
     try:
         writer = BagWriter(args.bag, load_config(args.config, args.set), tuple(args.exclude))
-    except (FileExistsError, ConfigError) as exc:
+    except (FileExistsError, ValueError, ConfigError) as exc:
         print(f"zenav record: {exc}", file=sys.stderr)
         return 2
     session = _session(args)
