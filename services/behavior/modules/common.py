@@ -157,7 +157,6 @@ def braking_distance(speed: float, decel: float) -> float:
     return speed * speed / (2.0 * decel) if decel > 0.0 else math.inf
 
 
-
 def steer(target: tuple[float, float] | np.ndarray, front: float, clearance: float, points: np.ndarray,
           cfg: BehaviorConfig, robot: RobotConfig, in_place: bool = True,
           start: tuple[float, float] | None = None) -> Command:
