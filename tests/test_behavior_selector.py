@@ -14,7 +14,7 @@ from schemas import Module, NavState
 from services.behavior import BehaviorCore
 from services.behavior.controller import CONTROLLERS
 from services.behavior.modules import selector
-from services.behavior.modules.progress import ProgressMonitor
+from services.behavior.modules.progress import LoopDetector, ProgressMonitor
 from services.behavior.modules.selector import (TRANSITIONS, Debounce, IllegalTransition, Observation,
                                                 OscillationDamper, check_transition, select)
 from services.runtime import load_config
@@ -393,6 +393,61 @@ def test_a_new_path_is_measured_from_where_the_robot_stands_on_it():
     m.rebase(0, 14.0)                                          # a detour: 14 m left along it
     assert not m.update(2.0, (13.8, 8.0)) and m.update(3.0, (13.6, 8.0))   # measured from 14, not from 9
     assert not m.stalled(7.9) and m.stalled(8.0)               # the clock ran on from the last progress
+
+
+def _lap(cx: float, cy: float, r: float, step: float = 0.1):
+    n = int(2 * math.pi * r / step)
+    return [(cx + r * math.cos(2 * math.pi * k / n), cy + r * math.sin(2 * math.pi * k / n)) for k in range(n)]
+
+
+def test_a_loop_is_a_return_to_a_place_after_loop_travel_no_closer_to_the_goal():
+    """Round a circle of 1 m radius (6.3 m a lap) with the goal 10 m off: every lap after the one where
+    the straight line got its best closes a loop; one lap and then on to the goal closes one; standing
+    still none; a circle shorter than loop_travel closes one only after loop_travel of driving."""
+    goal = (10.0, 0.0)
+
+    def drive(places, det):
+        """The distances driven (from the start) at which loops closed."""
+        best, closed, driven = math.inf, [], 0.0
+        for k, (x, y) in enumerate(places):
+            best = min(best, math.hypot(goal[0] - x, goal[1] - y))
+            driven += math.dist(places[k - 1], (x, y)) if k else 0.0
+            if det.update(x, y, best) is not None:
+                closed.append(driven)
+        return closed
+    det = LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)
+    closed = drive(_lap(0, 0, 1.0) * 4, det)
+    assert det.loops == len(closed) >= 2
+    on = _lap(0, 0, 1.0) + [(1.0 + 0.1 * k, 0.0) for k in range(85)]    # one lap, then on to the goal
+    assert len(drive(on, LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance))) == 1
+    assert drive([(0.0, 0.0)] * 500, LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)) == []
+    small = LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)
+    first = drive(_lap(0, 0, 0.5) * 6, small)[0]                 # 3.1 m a lap
+    assert B.loop_travel <= first <= B.loop_travel + 2 * math.pi * 0.5 + 0.2
+
+
+def test_circling_a_block_fails_the_goal_after_loop_limit_loops_though_the_path_gains():
+    """A plan that goes round a 3 m block five times before it leaves for the goal (what a robot whose
+    registered walls expire drives: each new plan leads back round): the path's measure gains every
+    step, so the stall test never fires; the loop detector ends the goal FAILED, naming it, after
+    ``loop_limit`` loops."""
+    square = [(-1.5, -1.5), (1.5, -1.5), (1.5, 1.5), (-1.5, 1.5)]
+    corners = square * 5 + [(-1.5, -1.5), (10.0, -1.5)]
+    path = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(corners[:-1], corners[1:])] + [corners[-1:]])
+    core = BehaviorCore(CFG)
+    core.set_goal((10.0, -1.5), 0.3, "g")
+    core.set_plan(np.column_stack([path, np.zeros(len(path))]), "g")
+    seen = []
+    for k, (x, y) in enumerate(path[:-1]):
+        heading = math.atan2(path[k + 1][1] - y, path[k + 1][0] - x)
+        d = core.step(0.25 * k, (x, y, heading), np.empty((0, 2)), CELL)
+        seen.append(d.nav_state)
+        if d.nav_state == NavState.FAILED:
+            break
+    assert d.nav_state == NavState.FAILED and d.reason.startswith(f"circling: {B.loop_limit} loops"), d.reason
+    assert NavState.FAILED not in seen[:-1] and "recovery" not in d.reason
+    driven = 0.1 * k
+    assert 12.0 * (B.loop_limit - 1) < driven <= 12.0 * (B.loop_limit + 1)
 
 
 def test_a_gain_in_straight_line_off_the_path_is_progress_too():

@@ -25,7 +25,7 @@ from .modules.common import (STOP, Command, backoff_room, escape_turn, finite_po
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
-from .modules.progress import ProgressMonitor
+from .modules.progress import LoopDetector, ProgressMonitor
 from .modules.selector import (EVENT_FOR_MODULE, Debounce, Observation, OscillationDamper, check_transition,
                                select)
 from .modules.wm import WaitState
@@ -75,6 +75,7 @@ class BehaviorCore(GoalHolder):
         self.damper = OscillationDamper(self.b.oscillation_switches, self.b.oscillation_window,
                                         self.b.oscillation_factor)
         self.progress = ProgressMonitor(self.b.progress_time, self.b.progress_distance)
+        self.loops = LoopDetector(self.b.loop_radius, self.b.loop_travel, self.b.progress_distance)
         self._recovery = 0                            # recovery steps taken since the last progress
         self._tried: list[str] = []                   # the steps of this stall that were not skipped
         self._backoff_until = -math.inf
@@ -150,7 +151,7 @@ class BehaviorCore(GoalHolder):
         if self.module == Module.WM and triggered and not (fstm is not None and fstm.feasible) \
                 and self._wait is not None and self._wait.retry_due(stamp, self.b):
             detour = self._replan(stamp, pose, pts)
-        stalled = self._progress(stamp, (gtm.distance_left, to_goal), tracker, pts)
+        stalled = self._progress(stamp, (gtm.distance_left, to_goal), tracker, pts, pose)
         obs = Observation(triggered=triggered, gap=fstm is not None and fstm.feasible, narrow=cfm is not None,
                           replan_failed=self._replan_failed, detour=detour, stalled=stalled)
         return gtm, fstm, cfm, obs, self._why(gtm, fstm, cfm, front, ahead and not gtm.blocked, triggered)
@@ -262,7 +263,8 @@ class BehaviorCore(GoalHolder):
                         path=fstm.path if fstm is not None and self.module in (Module.FSTM, Module.CFM) else None)
 
     # --- helpers ---------------------------------------------------------------------------------------
-    def _progress(self, stamp: float, left: tuple[float, float], path: PlanTracker, pts: np.ndarray) -> bool:
+    def _progress(self, stamp: float, left: tuple[float, float], path: PlanTracker, pts: np.ndarray,
+                  pose: tuple[float, float, float]) -> bool:
         """The progress monitor's recovery: each ``progress_time`` without ``progress_distance`` of
         progress takes the next step of ``RECOVERY_STEPS`` (back straight up, turn on the spot, replan (PRM),
         replan or wait (WM)); one more fails the goal, naming the steps taken.
@@ -273,11 +275,23 @@ class BehaviorCore(GoalHolder):
         (FSTM in a crowd) is too. A new path (a replan, PRM's detour) is measured from where the robot
         stands on it; the clock runs on. A robot that cannot reverse (``robot.min_linear`` 0) or has less
         than ``BACKOFF_MIN`` of room behind skips the back-off; one whose corners would touch a point turning
-        either way skips the turn (``safe_turn``); each goes on to the next step at once."""
+        either way skips the turn (``safe_turn``); each goes on to the next step at once.
+
+        Going round a loop (``LoopDetector``: back at a place after ``loop_travel`` of driving, no closer to
+        the goal in straight line) ``loop_limit`` times fails the goal too, whatever the path's measure
+        says: each new path restarts that measure, so a robot circling a block it cannot get through
+        never stalls by it."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
-        if self.progress.update(stamp, left):
+        gained = self.progress.update(stamp, left)
+        closed = self.loops.update(pose[0], pose[1], self.progress.best[1])
+        if closed is not None and self.loops.loops >= self.b.loop_limit:
+            self.fail(f"circling: {self.loops.loops} loops (the last closed at ({closed[0]:.1f}, "
+                      f"{closed[1]:.1f})) and no closer to the goal than {self.progress.best[1]:.2f} m in "
+                      f"straight line; {left[0]:.2f} m of path left")
+            return False
+        if gained:
             self._recovery = 0
             return False
         if not self.progress.stalled(stamp):

@@ -5,11 +5,19 @@ the core gives: the distance left along the global path (so a path that first le
 progress; rebased when the path changes) and the straight line to the goal (so going round an obstacle off
 the path, as FSTM does in a crowd, is progress too). The core answers a stall with its recovery steps and, when
 they are used up, ends the goal FAILED with the reason.
+
+The loop detector catches what that test cannot: a robot that keeps moving round the same loop (a block
+whose passage an unknown obstacle closes, the plan going back to it each time the registered walls
+expire). Each new path restarts the path's measure, so progress is always "made"; the places it passes
+are the same, and the straight line to the goal gets no shorter.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+
+import numpy as np
 
 
 class ProgressMonitor:
@@ -45,3 +53,44 @@ class ProgressMonitor:
         """Start a new ``time`` window (after a recovery step), keeping the best distances seen."""
         self.since = stamp
         self.best = [min(v, b) for v, b in zip(left, self.best)] if self.best else list(left)
+
+
+class LoopDetector:
+    """Places the robot passed (a sample every ``radius / 2`` of travel), with the distance driven and the
+    best straight-line distance to the goal when it was there. Back within ``radius`` of a place it left
+    ``travel`` metres of driving ago, with that best no better by ``gain`` since, the robot has gone round
+    a loop; standing still never is one, driving back and forth over the same ground is (dithering)."""
+
+    def __init__(self, radius: float, travel: float, gain: float):
+        self.radius, self.travel, self.gain = radius, travel, gain
+        self.loops = 0
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget the places (a new goal, or after a loop: the next must be driven round again)."""
+        self._xy: list[tuple[float, float]] = []
+        self._driven: list[float] = []
+        self._best: list[float] = []
+        self.driven = 0.0
+        self._last: tuple[float, float] | None = None
+
+    def update(self, x: float, y: float, best: float) -> tuple[float, float] | None:
+        """Record the robot at (x, y) with ``best`` the least straight-line distance to the goal so far;
+        the place (x, y) of the loop closed now, or None."""
+        if self._last is not None:
+            self.driven += math.hypot(x - self._last[0], y - self._last[1])
+        self._last = (x, y)
+        if self._xy:
+            xy = np.asarray(self._xy)
+            old = (self.driven - np.asarray(self._driven) >= self.travel) & \
+                  (np.asarray(self._best) - best < self.gain)
+            near = np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= self.radius
+            if np.any(old & near):
+                self.loops += 1
+                self.clear()
+                return (x, y)
+        if not self._driven or self.driven - self._driven[-1] >= self.radius / 2:
+            self._xy.append((x, y))
+            self._driven.append(self.driven)
+            self._best.append(best)
+        return None
