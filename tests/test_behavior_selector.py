@@ -426,28 +426,32 @@ def test_a_loop_is_a_return_to_a_place_after_loop_travel_no_closer_to_the_goal()
     assert B.loop_travel <= first <= B.loop_travel + 2 * math.pi * 0.5 + 0.2
 
 
-def test_circling_a_block_fails_the_goal_after_loop_limit_loops_though_the_path_gains():
-    """A plan that goes round a 3 m block five times before it leaves for the goal (what a robot whose
+def test_circling_a_block_takes_the_recovery_steps_and_fails_the_goal_though_the_path_gains():
+    """A plan that goes round a 3 m block eight times before it leaves for the goal (what a robot whose
     registered walls expire drives: each new plan leads back round): the path's measure gains every
-    step, so the stall test never fires; the loop detector ends the goal FAILED, naming it, after
-    ``loop_limit`` loops."""
+    step, so the stall test never fires. Each loop (a lap, 12 m) takes the next recovery step, and the
+    loop after the last ends the goal FAILED, naming it."""
+    from services.behavior.core import RECOVERY_STEPS
     square = [(-1.5, -1.5), (1.5, -1.5), (1.5, 1.5), (-1.5, 1.5)]
-    corners = square * 5 + [(-1.5, -1.5), (10.0, -1.5)]
+    corners = square * 8 + [(-1.5, -1.5), (10.0, -1.5)]
     path = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(corners[:-1], corners[1:])] + [corners[-1:]])
     core = BehaviorCore(CFG)
     core.set_goal((10.0, -1.5), 0.3, "g")
     core.set_plan(np.column_stack([path, np.zeros(len(path))]), "g")
-    seen = []
+    steps = []
     for k, (x, y) in enumerate(path[:-1]):
         heading = math.atan2(path[k + 1][1] - y, path[k + 1][0] - x)
         d = core.step(0.25 * k, (x, y, heading), np.empty((0, 2)), CELL)
-        seen.append(d.nav_state)
+        if d.reason.startswith("recovery") and (not steps or steps[-1][0] < k - 20):
+            steps.append((k, d.reason))
         if d.nav_state == NavState.FAILED:
             break
-    assert d.nav_state == NavState.FAILED and d.reason.startswith(f"circling: {B.loop_limit} loops"), d.reason
-    assert NavState.FAILED not in seen[:-1] and "recovery" not in d.reason
+    loops = len(RECOVERY_STEPS)                     # the paper robot skips backing up: that loop turns
+    assert d.nav_state == NavState.FAILED and d.reason.startswith(f"circling: {loops} loops"), d.reason
+    assert "recovery tried: rotate, replan, replan or wait" in d.reason
     driven = 0.1 * k
-    assert 12.0 * (B.loop_limit - 1) < driven <= 12.0 * (B.loop_limit + 1)
+    assert 12.0 * (loops - 1) < driven <= 12.0 * (loops + 1)
+    assert steps and "turning on the spot" in steps[0][1]
 
 
 def test_a_gain_in_straight_line_off_the_path_is_progress_too():

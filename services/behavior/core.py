@@ -278,33 +278,44 @@ class BehaviorCore(GoalHolder):
         either way skips the turn (``safe_turn``); each goes on to the next step at once.
 
         Going round a loop (``LoopDetector``: back at a place after ``loop_travel`` of driving, no closer to
-        the goal in straight line) ``loop_limit`` times fails the goal too, whatever the path's measure
-        says: each new path restarts that measure, so a robot circling a block it cannot get through
-        never stalls by it."""
+        the goal in straight line) is a stall too, whatever the path's measure says: each new path restarts
+        that measure, so a robot circling a block it cannot get through never stalls by it. Each loop takes
+        the next step; while loops are counted, only a gain in straight line resets the sequence."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
         gained = self.progress.update(stamp, left)
         closed = self.loops.update(pose[0], pose[1], self.progress.best[1])
-        if closed is not None and self.loops.loops >= self.b.loop_limit:
-            self.fail(f"circling: {self.loops.loops} loops (the last closed at ({closed[0]:.1f}, "
-                      f"{closed[1]:.1f})) and no closer to the goal than {self.progress.best[1]:.2f} m in "
-                      f"straight line; {left[0]:.2f} m of path left")
-            return False
+        if closed is not None:
+            self.progress.restart(stamp, left)
+            return self._recover(stamp, left, pts, closed)
         if gained:
-            self._recovery = 0
+            if self.loops.loops == 0:
+                self._recovery = 0
             return False
         if not self.progress.stalled(stamp):
             return False
         self.progress.restart(stamp, left)
+        return self._recover(stamp, left, pts, None)
+
+    def _recover(self, stamp: float, left: tuple[float, float], pts: np.ndarray,
+                 loop: tuple[float, float] | None) -> bool:
+        """The next step of ``RECOVERY_STEPS`` for a stall (``loop``: where a loop closed, or None); past the
+        last, the goal FAILED. True when the step is a replan the selector takes (PRM)."""
         if self._recovery == 0:
-            self._stalled_since = stamp - self.b.progress_time
+            self._stalled_since = stamp - (0.0 if loop is not None else self.b.progress_time)
             self._tried = []
         while True:
             self._recovery += 1
             if self._recovery > len(RECOVERY_STEPS):
-                self.fail(f"no progress toward the goal for {stamp - self._stalled_since:.0f} s "
-                          f"(recovery tried: {', '.join(self._tried) or 'none'}); {left[0]:.2f} m left")
+                tried = f"recovery tried: {', '.join(self._tried) or 'none'}"
+                if loop is not None:
+                    self.fail(f"circling: {self.loops.loops} loops in {stamp - self._stalled_since:.0f} s (the last "
+                              f"closed at ({loop[0]:.1f}, {loop[1]:.1f})), no closer to the goal than "
+                              f"{self.progress.best[1]:.2f} m in straight line ({tried}); {left[0]:.2f} m left")
+                else:
+                    self.fail(f"no progress toward the goal for {stamp - self._stalled_since:.0f} s ({tried}); "
+                              f"{left[0]:.2f} m left")
                 return False
             step = RECOVERY_STEPS[self._recovery - 1]
             if step == "back off":

@@ -177,7 +177,6 @@ class BehaviorConfig(_Section):
     progress_distance: float = Pos
     loop_radius: float = Pos
     loop_travel: float = Pos
-    loop_limit: int = Field(ge=1)
     backoff_distance: float = NonNeg
     backoff_speed: float = Pos
     recovery_turn_time: float = NonNeg

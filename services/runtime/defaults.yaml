@@ -123,9 +123,9 @@ behavior:
   progress_distance: 0.3      # m
   loop_radius: 0.5            # m; back within this of a place it held after driving loop_travel, no closer to
   loop_travel: 5.0            #   the goal in straight line than then (by progress_distance), the robot has
-  loop_limit: 2               #   gone round a loop; the loop_limit-th ends the goal FAILED ("circling"):
-                              #   a livelock the stall test misses, as each replan restarts the path's
-                              #   measure (ours, chosen before it was run: a lap round a room or a block)
+                              #   gone round a loop: a stall the stall test misses, as each replan restarts
+                              #   the path's measure; it takes the next recovery step, and past the last the
+                              #   goal is FAILED ("circling"). Ours: a lap round a room or a block
   backoff_distance: 0.25      # m backed straight up, the first recovery step, where the rear is clear on the
                               #   local map; only a robot with robot.min_linear < 0 backs up (ours, between
                               #   Nav2 BackUp's 0.15 m default and its 0.2-0.3 m examples: a Jackal's box

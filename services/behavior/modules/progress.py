@@ -63,7 +63,8 @@ class LoopDetector:
 
     def __init__(self, radius: float, travel: float, gain: float):
         self.radius, self.travel, self.gain = radius, travel, gain
-        self.loops = 0
+        self.loops = 0                   # loops since the straight-line best last improved by ``gain``
+        self._loop_best = math.inf       # that best when the last loop closed
         self.clear()
 
     def clear(self) -> None:
@@ -80,6 +81,8 @@ class LoopDetector:
         if self._last is not None:
             self.driven += math.hypot(x - self._last[0], y - self._last[1])
         self._last = (x, y)
+        if self.loops and best <= self._loop_best - self.gain:
+            self.loops = 0                 # nearer the goal since the last loop: the count starts again
         if self._xy:
             xy = np.asarray(self._xy)
             old = (self.driven - np.asarray(self._driven) >= self.travel) & \
@@ -87,6 +90,7 @@ class LoopDetector:
             near = np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= self.radius
             if np.any(old & near):
                 self.loops += 1
+                self._loop_best = best
                 self.clear()
                 return (x, y)
         if not self._driven or self.driven - self._driven[-1] >= self.radius / 2:
