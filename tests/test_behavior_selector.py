@@ -3,7 +3,6 @@ of the table driven through BehaviorCore on synthetic local maps."""
 
 import itertools
 import math
-import re
 import typing
 from pathlib import Path
 
@@ -415,37 +414,46 @@ def test_a_loop_is_a_return_to_a_place_after_loop_travel_no_closer_to_the_goal()
             if det.update(x, y, best) is not None:
                 closed.append(driven)
         return closed
-    det = LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)
+    travel = 5.0                                                  # what docs/behavior.md gives to turn it on
+    det = LoopDetector(B.loop_radius, travel, B.progress_distance)
     closed = drive(_lap(0, 0, 1.0) * 4, det)
     assert det.loops == len(closed) >= 2
     on = _lap(0, 0, 1.0) + [(1.0 + 0.1 * k, 0.0) for k in range(85)]    # one lap, then on to the goal
-    assert len(drive(on, LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance))) == 1
-    assert drive([(0.0, 0.0)] * 500, LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)) == []
-    small = LoopDetector(B.loop_radius, B.loop_travel, B.progress_distance)
+    assert len(drive(on, LoopDetector(B.loop_radius, travel, B.progress_distance))) == 1
+    assert drive([(0.0, 0.0)] * 500, LoopDetector(B.loop_radius, travel, B.progress_distance)) == []
+    small = LoopDetector(B.loop_radius, travel, B.progress_distance)
     first = drive(_lap(0, 0, 0.5) * 6, small)[0]                 # 3.1 m a lap
-    assert B.loop_travel <= first <= B.loop_travel + 2 * math.pi * 0.5 + 0.2
+    assert travel <= first <= travel + 2 * math.pi * 0.5 + 0.2
 
 
 def test_circling_a_block_takes_the_recovery_steps_and_fails_the_goal_though_the_path_gains():
     """A plan that goes round a 3 m block eight times before it leaves for the goal (what a robot whose
     registered walls expire drives: each new plan leads back round): the path's measure gains every
-    step, so the stall test never fires. Each loop (a lap, 12 m) takes the next recovery step, and the
-    loop after the last ends the goal FAILED, naming it."""
+    step, so the stall test never fires (the default). With ``loop_travel`` 5 m each loop (a lap, 12 m)
+    takes the next recovery step, and the loop after the last ends the goal FAILED, naming it."""
     from services.behavior.core import RECOVERY_STEPS
     square = [(-1.5, -1.5), (1.5, -1.5), (1.5, 1.5), (-1.5, 1.5)]
     corners = square * 8 + [(-1.5, -1.5), (10.0, -1.5)]
     path = np.vstack([np.linspace(a, b, 31)[:-1] for a, b in zip(corners[:-1], corners[1:])] + [corners[-1:]])
-    core = BehaviorCore(CFG)
-    core.set_goal((10.0, -1.5), 0.3, "g")
-    core.set_plan(np.column_stack([path, np.zeros(len(path))]), "g")
-    steps = []
-    for k, (x, y) in enumerate(path[:-1]):
-        heading = math.atan2(path[k + 1][1] - y, path[k + 1][0] - x)
-        d = core.step(0.25 * k, (x, y, heading), np.empty((0, 2)), CELL)
-        if d.reason.startswith("recovery") and (not steps or steps[-1][0] < k - 20):
-            steps.append((k, d.reason))
-        if d.nav_state == NavState.FAILED:
-            break
+
+    def circle(cfg):
+        core = BehaviorCore(cfg)
+        core.set_goal((10.0, -1.5), 0.3, "g")
+        core.set_plan(np.column_stack([path, np.zeros(len(path))]), "g")
+        steps = []
+        for k, (x, y) in enumerate(path[:-1]):
+            heading = math.atan2(path[k + 1][1] - y, path[k + 1][0] - x)
+            d = core.step(0.25 * k, (x, y, heading), np.empty((0, 2)), CELL)
+            if d.reason.startswith("recovery") and (not steps or steps[-1][0] < k - 20):
+                steps.append((k, d.reason))
+            if d.nav_state == NavState.FAILED:
+                break
+        return d, k, steps
+    assert B.loop_travel == 0.0                     # off by default: the laps are path progress, no recovery
+    d, k, steps = circle(CFG)
+    assert d.nav_state == NavState.ACTIVE and not steps, d.reason
+    on = CFG.model_copy(update={"behavior": B.model_copy(update={"loop_travel": 5.0})})
+    d, k, steps = circle(on)
     loops = len(RECOVERY_STEPS)                     # the paper robot skips backing up: that loop turns
     assert d.nav_state == NavState.FAILED and d.reason.startswith(f"circling: {loops} loops"), d.reason
     assert "recovery tried: rotate, replan, replan or wait" in d.reason

@@ -75,7 +75,8 @@ class BehaviorCore(GoalHolder):
         self.damper = OscillationDamper(self.b.oscillation_switches, self.b.oscillation_window,
                                         self.b.oscillation_factor)
         self.progress = ProgressMonitor(self.b.progress_time, self.b.progress_distance)
-        self.loops = LoopDetector(self.b.loop_radius, self.b.loop_travel, self.b.progress_distance)
+        self.loops = LoopDetector(self.b.loop_radius, self.b.loop_travel, self.b.progress_distance) \
+            if self.b.loop_travel > 0.0 else None     # off by default (docs/behavior.md, "Loops")
         self._recovery = 0                            # recovery steps taken since the last progress
         self._tried: list[str] = []                   # the steps of this stall that were not skipped
         self._backoff_until = -math.inf
@@ -277,20 +278,21 @@ class BehaviorCore(GoalHolder):
         than ``BACKOFF_MIN`` of room behind skips the back-off; one whose corners would touch a point turning
         either way skips the turn (``safe_turn``); each goes on to the next step at once.
 
-        Going round a loop (``LoopDetector``: back at a place after ``loop_travel`` of driving, no closer to
-        the goal in straight line) is a stall too, whatever the path's measure says: each new path restarts
-        that measure, so a robot circling a block it cannot get through never stalls by it. Each loop takes
-        the next step; while loops are counted, only a gain in straight line resets the sequence."""
+        With ``loop_travel`` > 0 (off by default), going round a loop (``LoopDetector``: back at a place
+        after ``loop_travel`` of driving, no closer to the goal in straight line) is a stall too, whatever
+        the path's measure says: each new path restarts that measure, so a robot circling a block it cannot
+        get through never stalls by it. Each loop takes the next step; while loops are counted, only a
+        gain in straight line resets the sequence."""
         if path is not self._progress_path:
             self._progress_path = path
             self.progress.rebase(0, left[0])
         gained = self.progress.update(stamp, left)
-        closed = self.loops.update(pose[0], pose[1], self.progress.best[1])
+        closed = None if self.loops is None else self.loops.update(pose[0], pose[1], self.progress.best[1])
         if closed is not None:
             self.progress.restart(stamp, left)
             return self._recover(stamp, left, pts, closed)
         if gained:
-            if self.loops.loops == 0:
+            if self.loops is None or self.loops.loops == 0:
                 self._recovery = 0
             return False
         if not self.progress.stalled(stamp):

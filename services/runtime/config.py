@@ -176,7 +176,7 @@ class BehaviorConfig(_Section):
     progress_time: float = Pos
     progress_distance: float = Pos
     loop_radius: float = Pos
-    loop_travel: float = Pos
+    loop_travel: float = NonNeg
     backoff_distance: float = NonNeg
     backoff_speed: float = Pos
     recovery_turn_time: float = NonNeg

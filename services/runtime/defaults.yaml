@@ -122,10 +122,12 @@ behavior:
   progress_time: 12.0         # s without progress_distance of progress toward the goal = a stall
   progress_distance: 0.3      # m
   loop_radius: 0.5            # m; back within this of a place it held after driving loop_travel, no closer to
-  loop_travel: 5.0            #   the goal in straight line than then (by progress_distance), the robot has
+  loop_travel: 0.0            #   the goal in straight line than then (by progress_distance), the robot has
                               #   gone round a loop: a stall the stall test misses, as each replan restarts
                               #   the path's measure; it takes the next recovery step, and past the last the
-                              #   goal is FAILED ("circling"). Ours: a lap round a room or a block
+                              #   goal is FAILED ("circling"). 0 = off (the default: it cost the Pioneer 3 of
+                              #   27 slow MRPB arrivals); 5.0 (ours: a lap round a room or a block) fails a
+                              #   circling robot in 1-3 min instead of at the time limit (docs/behavior.md)
   backoff_distance: 0.25      # m backed straight up, the first recovery step, where the rear is clear on the
                               #   local map; only a robot with robot.min_linear < 0 backs up (ours, between
                               #   Nav2 BackUp's 0.15 m default and its 0.2-0.3 m examples: a Jackal's box
