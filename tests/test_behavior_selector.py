@@ -427,8 +427,8 @@ def test_a_loop_is_a_return_to_a_place_after_loop_travel_no_closer_to_the_goal()
 
 
 def test_circling_a_block_takes_the_recovery_steps_and_fails_the_goal_though_the_path_gains():
-    """A plan that goes round a 3 m block eight times before it leaves for the goal (what a robot whose
-    registered walls expire drives: each new plan leads back round): the path's measure gains every
+    """A plan that goes round a 3 m block eight times before it leaves for the goal (as a robot circling
+    a block it does not get into drives, each new plan leading back round): the path's measure gains every
     step, so the stall test never fires (the default). With ``loop_travel`` 5 m each loop (a lap, 12 m)
     takes the next recovery step, and the loop after the last ends the goal FAILED, naming it."""
     from services.behavior.core import RECOVERY_STEPS

@@ -6,10 +6,10 @@ progress; rebased when the path changes) and the straight line to the goal (so g
 the path, as FSTM does in a crowd, is progress too). The core answers a stall with its recovery steps and, when
 they are used up, ends the goal FAILED with the reason.
 
-The loop detector catches what that test cannot: a robot that keeps moving round the same loop (a block
-whose passage an unknown obstacle closes, the plan going back to it each time the registered walls
-expire). Each new path restarts the path's measure, so progress is always "made"; the places it passes
-are the same, and the straight line to the goal gets no shorter.
+The loop detector (off by default) catches what that test cannot: a robot that keeps moving round the
+same loop, replanning on the way (MRPB's partially unknown offices: round the block beside the goal).
+Each new path restarts the path's measure, so progress is always "made"; the places it passes are the
+same, and the straight line to the goal gets no shorter.
 """
 
 from __future__ import annotations
