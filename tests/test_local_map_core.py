@@ -247,3 +247,26 @@ def test_the_compiled_cycle_is_its_uncompiled_self(laser, seed, clear_on_max):
             out.append(res)
         for a, b in zip(*out):
             assert np.array_equal(a, b)
+
+
+def test_the_grid_carries_odometrys_speeds_at_the_scans_stamp():
+    """What behavior's rolling checks start from: a scan between two odometry reports is matched with the
+    pose and the speeds interpolated to its stamp, and the grid says them (through the wire too); a
+    laser without odometry gives a grid without speeds, which behavior checks as before."""
+    from schemas import LaserScan, LocalGrid
+    from services.behavior.service import grid_velocity
+    from services.local_map.service import MAX_PENDING_SCANS, NO_ODOMETRY, make_grid
+    from services.runtime.sync import StampMatcher, interpolate_odom
+
+    scan = LaserScan(stamp=1.05, seq=7, angle_min=-1.0, angle_increment=0.5, range_min=RMIN, range_max=RMAX,
+                     ranges=np.array([1.0, 2.0, np.inf, 0.5, np.nan], np.float32))
+    sync = StampMatcher(CFG.local_map.odom_wait, MAX_PENDING_SCANS, interpolate=interpolate_odom,
+                        fallback=NO_ODOMETRY)
+    assert sync.add_secondary(1.0, (0.0, 0.0, 0.0, 0.2, 0.0)) == []
+    assert sync.add_primary(scan.stamp, scan) == []                 # waits for odometry at its stamp
+    [(matched, state)] = sync.add_secondary(1.1, (0.04, 0.0, 0.02, 0.4, 0.2))
+    grid = LocalGrid.decode(make_grid(core(), matched, state, CFG.local_map).encode())
+    assert grid.origin.x == pytest.approx(0.02) and grid.origin.yaw == pytest.approx(0.01)
+    assert grid_velocity(grid) == pytest.approx((0.3, 0.1))
+    alone = make_grid(core(), scan, NO_ODOMETRY, CFG.local_map)
+    assert alone.linear is None and grid_velocity(LocalGrid.decode(alone.encode())) is None
