@@ -141,11 +141,9 @@ def arc_front(points: np.ndarray, linear: float, angular: float, horizon: float,
     if start is None:
         t_c = collision_time(poly, near, linear, angular, horizon / linear, 1)
         return horizon if t_c is None else min(horizon, max(0.0, (t_c - ROLLOUT_STEP) * linear))
-    # time to get to the command, drive the horizon at it (a 0.1 m/s creep: 10 s) and stop, bounded
-    a, alpha = robot.max_linear_accel, robot.max_angular_accel
-    t_max = (abs(start[0] - linear) + max(abs(start[0]), linear)) / a + horizon / max(linear, 0.1) + \
-        (abs(start[1]) + abs(angular)) / alpha
-    t_c, clear = rollout(poly, near, linear, angular, min(t_max, MAX_ROLLOUT), 1, start, (a, alpha), horizon)
+    # the rollout ends once the base has stopped after the horizon; MAX_ROLLOUT only bounds a slow creep
+    t_c, clear = rollout(poly, near, linear, angular, MAX_ROLLOUT, 1, start,
+                         (robot.max_linear_accel, robot.max_angular_accel), horizon)
     return horizon if t_c is None else max(0.0, min(horizon - 2.0 * EPS, clear - stop))
 
 

@@ -55,11 +55,6 @@ class Histogram:
     rng: np.ndarray         # their distances (M)
     bins: np.ndarray        # their bin indices, increasing (M)
 
-    @property
-    def points(self) -> np.ndarray:
-        """The points, M x 2."""
-        return np.column_stack((self.x, self.y))
-
 
 @dataclass
 class FstmResult:
@@ -78,15 +73,14 @@ class FstmResult:
         return self.chosen >= 0
 
 
-def distance_histogram(points: np.ndarray | PointSet, cfg: BehaviorConfig, point_radius: float) -> Histogram:
+def distance_histogram(pset: PointSet, cfg: BehaviorConfig, point_radius: float) -> Histogram:
     """Nearest point per bearing bin among the points within ``gap_range``. Each point covers the bins of
     a disk of ``point_radius`` (the local map's cell size, from the LocalGrid message) around it, so the
     surface facing the robot hides what lies behind it even where its points are sparser than the bins
     (else a far face would show through and split one obstacle). Compiled: ``kernels.nearest_per_bin``."""
-    pset = points if isinstance(points, PointSet) else PointSet(points)
-    occupied, keep, bearing, rng = kernels.nearest_per_bin(pset.x, pset.y, float(cfg.gap_range),
-                                                           float(point_radius), int(cfg.histogram_bins))
-    return Histogram(x=pset.x[keep], y=pset.y[keep], bearing=bearing, rng=rng, bins=occupied)
+    occupied, keep, bearing = kernels.nearest_per_bin(pset.x, pset.y, pset.r, float(cfg.gap_range),
+                                                      float(point_radius), int(cfg.histogram_bins))
+    return Histogram(x=pset.x[keep], y=pset.y[keep], bearing=bearing, rng=pset.r[keep], bins=occupied)
 
 
 def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: RobotConfig

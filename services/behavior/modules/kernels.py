@@ -29,33 +29,31 @@ OK, GOAL_INSIDE, PASSAGE, CANNOT_CLEAR, NO_PATH, LEFT_REGION = 0, 1, 2, 3, 4, 5
 
 
 @njit(cache=True)
-def nearest_per_bin(x, y, reach, point_radius, n):
-    """``fstm.distance_histogram``: of the points within ``reach`` (and not at the centre), the nearest
-    (lowest range, ties: the earlier point) in each of ``n`` bearing bins, each point covering the bins
-    of its bearing +- asin(point_radius / range). Returns (occupied bins increasing, the index of each
-    one's point, its bearing, its range)."""
+def nearest_per_bin(x, y, r, reach, point_radius, n):
+    """``fstm.distance_histogram``: of the points within ``reach`` (and not at the centre; ``r``: their
+    ranges), the nearest (lowest range, ties: the earlier point) in each of ``n`` bearing bins, each point
+    covering the bins of its bearing +- asin(point_radius / range). Returns (occupied bins increasing, the
+    index of each one's point, its bearing)."""
     width = 2.0 * math.pi / n
     best = np.full(n, -1, np.int64)
     bearing = np.empty(len(x))
-    rng = np.empty(len(x))
     for i in range(len(x)):
-        r = math.hypot(x[i], y[i])
-        rng[i] = r
-        if not (r <= reach and r > EPS):
+        if not (r[i] <= reach and r[i] > EPS):
             continue
         b = math.atan2(y[i], x[i])
         bearing[i] = b
-        half = math.asin(min(1.0, point_radius / max(r, point_radius)))
+        half = math.asin(min(1.0, point_radius / max(r[i], point_radius)))
         lo = int(math.floor((b - half + math.pi) / width))
         count = min(int(math.floor((b + half + math.pi) / width)) - lo + 1, n)
         for c in range(count):
             k = (lo + c) % n
             j = best[k]
-            if j < 0 or r < rng[j]:
+            if j < 0 or r[i] < r[j]:
                 best[k] = i
     m = 0
     for k in range(n):
-        m += best[k] >= 0
+        if best[k] >= 0:
+            m += 1
     bins = np.empty(m, np.int64)
     keep = np.empty(m, np.int64)
     m = 0
@@ -63,7 +61,7 @@ def nearest_per_bin(x, y, reach, point_radius, n):
         if best[k] >= 0:
             bins[m], keep[m] = k, best[k]
             m += 1
-    return bins, keep, bearing[keep], rng[keep]
+    return bins, keep, bearing[keep]
 
 
 @njit(cache=True)
@@ -524,9 +522,9 @@ def warm_up() -> None:
     xy = np.array([[1.0, 0.1], [1.2, -0.3], [0.8, 0.5], [1.5, 0.0]])
     x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
     r = np.hypot(x, y)
-    bins, keep, b, rk = nearest_per_bin(x, y, 3.0, 0.05, 360)
+    bins, keep, b = nearest_per_bin(x, y, r, 3.0, 0.05, 360)
     nearest_ahead(finite_rows(xy))
-    gap_positions(x[keep], y[keep], b, rk, bins, 360, 0.0, 0.55, 1.2, 0.37)
+    gap_positions(x[keep], y[keep], b, r[keep], bins, 360, 0.0, 0.55, 1.2, 0.37)
     adjust_path(2.0, 0.0, x, y, r, 0.35, 0.27, 0.25, 0.5, 0.55, 12)
     polyline_blocks(x, y, r, np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27)
     blocked_at(finite_rows(xy), np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27, 2.0)

@@ -69,9 +69,8 @@ class LoopDetector:
 
     def clear(self) -> None:
         """Forget the places (a new goal, or after a loop: the next must be driven round again)."""
-        self._xy: list[tuple[float, float]] = []
-        self._driven: list[float] = []
-        self._best: list[float] = []
+        self._places = np.empty((64, 4))      # x, y, distance driven, best straight line; grows by doubling
+        self._n = 0
         self.driven = 0.0
         self._last: tuple[float, float] | None = None
 
@@ -83,18 +82,16 @@ class LoopDetector:
         self._last = (x, y)
         if self.loops and best <= self._loop_best - self.gain:
             self.loops = 0                 # nearer the goal since the last loop: the count starts again
-        if self._xy:
-            xy = np.asarray(self._xy)
-            old = (self.driven - np.asarray(self._driven) >= self.travel) & \
-                  (np.asarray(self._best) - best < self.gain)
-            near = np.hypot(xy[:, 0] - x, xy[:, 1] - y) <= self.radius
-            if np.any(old & near):
-                self.loops += 1
-                self._loop_best = best
-                self.clear()
-                return (x, y)
-        if not self._driven or self.driven - self._driven[-1] >= self.radius / 2:
-            self._xy.append((x, y))
-            self._driven.append(self.driven)
-            self._best.append(best)
+        p = self._places[:self._n]
+        if self._n and np.any((self.driven - p[:, 2] >= self.travel) & (p[:, 3] - best < self.gain)
+                              & (np.hypot(p[:, 0] - x, p[:, 1] - y) <= self.radius)):
+            self.loops += 1
+            self._loop_best = best
+            self.clear()
+            return (x, y)
+        if not self._n or self.driven - p[-1, 2] >= self.radius / 2:
+            if self._n == len(self._places):
+                self._places = np.concatenate((self._places, np.empty_like(self._places)))
+            self._places[self._n] = (x, y, self.driven, best)
+            self._n += 1
         return None
