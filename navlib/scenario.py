@@ -167,7 +167,7 @@ class MovingObstacle(_Model):
 class PlannerSpec(_Model):
     """What the planner is given. ``map: same`` is the world's own map with every obstacle not marked
     ``unknown``; ``map: none`` is an empty map over the world's extent (nothing known: every cell free
-    until the laser shows otherwise, with ``planner.learn_from_local_map``; BARN's conditions); a path
+    until the laser shows otherwise, with ``planner.learn_from_laser``; BARN's conditions); a path
     gives it another map_server map (MRPB's partially-unknown office)."""
 
     map: str = "same"

@@ -190,7 +190,7 @@ def test_the_rerun_command_gives_zenav_up_the_runs_own_configuration(tmp_path, c
     from zenav.run import stack_overrides
 
     scen = benchmarks.write_scenario(scenario_mod.load("paper_b_utrap").model_copy(update={"seed": 3}), tmp_path / "s3")
-    case = Case(scen, None, "x", ("planner.learn_from_local_map=true", "sim.pose_source=odom"))
+    case = Case(scen, None, "x", ("planner.learn_from_laser=true", "sim.pose_source=odom"))
     opts = SuiteOptions(out=tmp_path, config=str(tmp_path / "my config.yaml"), overrides=["behavior.k2=0.3"],
                         conditions=conditions, robot_profile=profile, pose=pose)
     bench = stack_options(RunSpec(case, "dwa", 3, 0), opts, 0)

@@ -1,5 +1,6 @@
 """BARN's planner conditions: ``planner: {map: none}`` (an empty map over the world) and the learned layer
-(``planner.learn_from_local_map``): what the laser saw occupied is avoided, and fades."""
+(``planner.learn_from_laser``): what the laser hits is avoided, what it sees through is cleared, the rest
+fades."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import yaml
 
 from navlib.scenario import Scenario
-from schemas import Goal, LocalGrid, Pose, Pose2D, ReplanReply, ReplanRequest, keys
+from schemas import Goal, LaserScan, Pose, Pose2D, ReplanReply, ReplanRequest, keys
 from services.planner.core import PlannerCore
 from services.runtime import load_config
 from zenav.testing import ServiceProcess
@@ -19,8 +20,20 @@ WORLD = {"name": "block", "world": {"bounds": [0, 0, 12, 6], "boxes": [{"at": [6
          "robot": {"start": [1.0, 0.75, 0.0]}, "goal": {"pose": [11.0, 0.75, 0.0]},
          "planner": {"map": "none"}}
 START, GOAL = (1.0, 0.75), (11.0, 0.75)
-# A wall across the way at x = 6 from below the map's edge to y = 4, in the base frame of a robot at START.
-WALL_BASE = np.column_stack([np.full(93, 5.0), np.linspace(-1.35, 3.25, 93)])
+ANGLES = np.deg2rad(np.arange(-90.0, 90.01, 0.5))
+RANGE_MIN, RANGE_MAX = 0.05, 30.0
+
+
+def wall_scan(x: float = 6.0, y_top: float = 4.0) -> np.ndarray:
+    """Ranges from a laser at START facing +x to a wall across the way at ``x`` from below the map's edge
+    to ``y_top`` (inf where a beam misses it)."""
+    r = (x - START[0]) / np.cos(ANGLES)
+    y = START[1] + r * np.sin(ANGLES)
+    return np.where((np.abs(ANGLES) < np.pi / 2 - 1e-6) & (y >= -0.6) & (y <= y_top), r, np.inf)
+
+
+def learn(core: PlannerCore, ranges: np.ndarray, now: float) -> tuple[int, int]:
+    return core.learn_scan((START[0], START[1], 0.0), ranges, ANGLES, RANGE_MIN, RANGE_MAX, now)
 
 
 def max_y_near(poses: np.ndarray, x: float) -> float:
@@ -48,35 +61,80 @@ def test_learned_cells_are_avoided_then_fade_after_learned_memory():
     grid = Scenario.model_validate(WORLD).planner_grid(0.1)
     cfg = CFG.planner.model_copy(update={"learned_memory": 30.0})
     core = PlannerCore(grid, cfg, CFG.robot)
-    wall = WALL_BASE + START                 # robot at START facing +x: base frame = map frame shifted
-    assert core.learn_obstacles(wall, now=1.0) > 30
+    marked, cleared = learn(core, wall_scan(), now=1.0)
+    assert marked > 30 and cleared == 0
     r = core.plan(START, GOAL, 2.0)
     assert r.ok and max_y_near(r.poses, 6.0) > 4.0 + CFG.robot.radius
     assert core.learned_cells(30.9) > 0 and core.learned_cells(31.1) == 0
     r = core.plan(START, GOAL, 31.1)
     assert r.ok and max_y_near(r.poses, 6.0) < 1.0
     # Seen again: refreshed.
-    core.learn_obstacles(wall, now=40.0)
+    learn(core, wall_scan(), now=40.0)
     assert core.learned_cells(69.0) > 0
 
 
-def test_the_service_learns_from_local_map_at_the_pose_and_replans_around_it(router, probe, tmp_path):
+def test_a_scan_that_sees_through_learned_cells_clears_them_before_they_fade():
+    grid = Scenario.model_validate(WORLD).planner_grid(0.1)
+    core = PlannerCore(grid, CFG.planner.model_copy(update={"learned_memory": 300.0}), CFG.robot)
+    marked, _ = learn(core, wall_scan(), now=1.0)
+    # The wall is gone: every beam that hit it now has no return.
+    _, cleared = learn(core, np.full(len(ANGLES), np.inf), now=2.0)
+    assert cleared == marked and core.learned_cells(2.0) == 0
+    r = core.plan(START, GOAL, 2.0)
+    assert r.ok and max_y_near(r.poses, 6.0) < 1.0
+
+
+def test_clearing_needs_the_beam_to_pass_the_cell_by_the_margin():
+    """A wall seen again a little farther (range noise, a cell's rounding) is not cleared; one moved by
+    twice ``learned_clear_margin`` is (the cells of the old wall, and only those)."""
+    grid = Scenario.model_validate(WORLD).planner_grid(0.05)
+    margin = CFG.planner.learned_clear_margin
+    core = PlannerCore(grid, CFG.planner.model_copy(update={"learned_memory": 300.0}), CFG.robot)
+    learn(core, wall_scan(x=6.0, y_top=2.0), now=1.0)
+    before = core.learned_cells(1.0)
+    _, cleared = learn(core, wall_scan(x=6.0 + margin / 2, y_top=2.0), now=2.0)
+    assert cleared < 0.1 * before
+    _, cleared = learn(core, wall_scan(x=6.0 + 2 * margin + 0.05, y_top=2.0), now=3.0)
+    assert cleared >= 0.9 * before
+
+
+def test_returns_on_the_maps_own_walls_are_not_learned_but_those_beside_them_are():
+    """Within ``learned_map_tolerance`` of a static obstacle a return is the map's wall (seen from a pose
+    a few cm off); farther out it is something the map does not show."""
+    world = dict(WORLD, world={"bounds": [0, 0, 12, 6], "boxes": [{"at": [6.1, 2.0], "size": [0.2, 8.0]}]},
+                 planner={"map": "same"})
+    grid = Scenario.model_validate(world).planner_grid(0.05)
+    tol = CFG.planner.learned_map_tolerance
+    core = PlannerCore(grid, CFG.planner, CFG.robot)
+    row, col = grid.world_to_cell(START)[0]
+    face = grid.cell_to_world([[row, col + np.argmax(grid.data[row, col:] == 100)]])[0, 0] - grid.resolution / 2
+    assert 5.9 <= face <= 6.0
+    near, _ = learn(core, wall_scan(x=face - (tol - 0.05), y_top=5.0), now=1.0)
+    assert near == 0
+    far, _ = learn(core, wall_scan(x=face - (tol + 0.05), y_top=5.0), now=2.0)
+    assert far > 30
+
+
+def test_the_service_learns_each_scan_at_its_pose_and_replans_around_it(router, probe, tmp_path):
     path = tmp_path / "block.yaml"
     path.write_text(yaml.safe_dump(WORLD))
     probe.record(keys.PLAN)
     with ServiceProcess("planner", router.endpoint, "--scenario", str(path),
-                        "--set", "planner.learn_from_local_map=true", log_dir=tmp_path) as svc:
+                        "--set", "planner.learn_from_laser=true", log_dir=tmp_path) as svc:
         probe.wait_alive("planner")
         probe.put(keys.POSE, Pose2D(stamp=1.0, pose=Pose(x=START[0], y=START[1])))
         probe.put(keys.GOAL, Goal(stamp=1.0, pose=Pose(x=GOAL[0], y=GOAL[1]), id="g"))
         first = probe.wait_for(keys.PLAN, lambda m: m.goal_id == "g", 10.0)
         assert first.ok and max_y_near(first.poses, 6.0) < 1.0, svc.log()
         deadline = time.monotonic() + 10.0
-        while True:   # the local map and the query travel separately: repeat until the map has landed
-            probe.put(keys.POSE, Pose2D(stamp=2.0, pose=Pose(x=START[0], y=START[1])))
-            probe.put(keys.LOCAL_MAP, LocalGrid(stamp=2.0, origin=Pose(), resolution=0.05, size=8.0,
-                                                points=WALL_BASE.astype(np.float32)))
-            req = ReplanRequest(stamp=2.5, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
+        stamp = 2.0
+        while True:
+            # No pose at the scan's stamp is ever published: the replan request's start (the robot's pose
+            # at that stamp) places it. The scan and the query travel separately: repeat until it landed.
+            probe.put(keys.SCAN, LaserScan(stamp=stamp, angle_min=float(ANGLES[0]), angle_increment=np.deg2rad(0.5),
+                                           range_min=RANGE_MIN, range_max=RANGE_MAX,
+                                           ranges=wall_scan().astype(np.float32)))
+            req = ReplanRequest(stamp=stamp, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
                                 obstacles=np.zeros((0, 2), np.float32))
             replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=req.encode(),
                                              timeout=5.0))
@@ -85,4 +143,4 @@ def test_the_service_learns_from_local_map_at_the_pose_and_replans_around_it(rou
             if max_y_near(reply.path.poses, 6.0) > 4.0:
                 break
             assert time.monotonic() < deadline, svc.log()
-
+            stamp += 0.1

@@ -124,7 +124,9 @@ def test_incremental_cost_grid_equals_a_full_rebuild_as_walls_come_and_go():
     core = PlannerCore(OccupancyGrid(data, 0.1), CFG.planner, CFG.robot)
     core.register_obstacles(rng.uniform(0.5, 3.0, (30, 2)), now=0.0)
     core.register_obstacles(rng.uniform(4.0, 8.0, (30, 2)), now=5.0)
-    core.learn_obstacles(rng.uniform(1.0, 8.0, (30, 2)), now=6.0)
+    angles = np.linspace(-np.pi, np.pi, 60, endpoint=False)
+    marked, _ = core.learn_scan((4.5, 4.0, 0.3), rng.uniform(1.0, 3.5, 60), angles, 0.05, 4.0, now=6.0)
+    assert marked > 20
     for now in (6.0, 21.0, 26.0, 70.0):        # all, first batch expired, second too, learned too
         cg = core._cost_grid(now)
         full = core._build(core.static_lethal | core._active(now), None)

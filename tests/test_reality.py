@@ -282,7 +282,7 @@ def test_barn_under_challenge_conditions_gives_the_planner_no_obstacle_at_t0():
     assert not (grid.data == 100).any()                            # ...the planner is handed none
     x0, y0, x1, y1 = scen.extent()
     assert grid.extent_bounds[0] <= x0 + 0.05 and grid.extent_bounds[2] >= x1 - 0.05   # over the world
-    assert "planner.learn_from_local_map=true" in case.overrides
+    assert "planner.learn_from_laser=true" in case.overrides
     assert "sim.pose_source=odom" in case.overrides
     assert scen.robot.profile == "jackal" and scen.laser.profile == "ust10"
     assert scen.goal.success_radius == 1.0 and scen.time_limit == 100.0

@@ -139,7 +139,7 @@ def barn_scenario(data_dir: str | os.PathLike, index: int, *, laser: str = "urg0
 # odometry (the robot is told the goal relative to its start), 1 m success radius, 100 s.
 BARN_CHALLENGE_PROFILE = "jackal"
 BARN_CHALLENGE_LASER = "ust10"
-BARN_CHALLENGE_CONFIG = ("planner.learn_from_local_map=true", "sim.pose_source=odom")
+BARN_CHALLENGE_CONFIG = ("planner.learn_from_laser=true", "sim.pose_source=odom")
 
 
 def barn_challenge_scenario(data_dir: str | os.PathLike, index: int, *, seed: int = 0) -> Scenario:

@@ -16,63 +16,9 @@ import math
 import numpy as np
 from numba import njit
 
-_TWO_PI = 2.0 * math.pi
+from navlib.beams import seen_through
+
 KEY_OFFSET = 1 << 31          # cell indices are shifted by this so both halves of the key are positive
-
-
-@njit(cache=True)
-def _fmod_pos(a: float, b: float) -> float:
-    """``np.mod(a, b)`` for b > 0: the remainder with the sign of b (+0.0 for an exact multiple)."""
-    m = np.fmod(a, b)
-    if m < 0.0:
-        m += b
-    elif m == 0.0:
-        m = 0.0
-    return m
-
-
-@njit(cache=True)
-def _beam_geometry(angles):
-    """(kind, a0, step, lo, hi): kind 0 one beam, 1 uniform spacing, 2 irregular, 3 uniform full circle."""
-    n = angles.shape[0]
-    a0 = angles[0]
-    if n == 1:
-        return 0, a0, 0.0, 0.0, 0.0
-    step = (angles[n - 1] - a0) / (n - 1)
-    uniform = step > 0.0
-    if uniform:
-        worst = 0.0
-        for i in range(n - 1):
-            d = abs((angles[i + 1] - angles[i]) - step)
-            if d > worst:
-                worst = d
-        uniform = worst <= 1e-6 * max(1.0, abs(step)) + 1e-9
-    if uniform:
-        return (3 if step * n >= _TWO_PI - 1e-9 else 1), a0, step, 0.0, 0.0
-    lo = a0 - (angles[1] - a0) / 2.0
-    hi = angles[n - 1] + (angles[n - 1] - angles[n - 2]) / 2.0
-    return 2, a0, step, lo, hi
-
-
-@njit(cache=True)
-def _beam_index(bearing, angles, kind, a0, step, lo, hi):
-    """Index of the beam nearest to ``bearing``, or -1 outside the scan's field of view (half a beam
-    spacing of slack at both ends)."""
-    n = angles.shape[0]
-    if kind == 0:
-        d = bearing - a0
-        return 0 if abs(math.atan2(math.sin(d), math.cos(d))) < 1e-3 else -1
-    if kind == 1 or kind == 3:
-        rel = _fmod_pos(bearing - a0 + step / 2.0, _TWO_PI) - step / 2.0
-        idx = np.int64(np.rint(rel / step))
-        if kind == 3:
-            return idx % n
-        return idx if 0 <= idx < n else -1
-    rel = _fmod_pos(bearing - lo, _TWO_PI) + lo                   # bearing in [lo, lo + 2 pi)
-    if rel > hi:
-        return -1
-    j = min(max(np.searchsorted(angles, rel), 1), n - 1)
-    return j - 1 if rel - angles[j - 1] < angles[j] - rel else j
 
 
 @njit(cache=True)
@@ -98,27 +44,17 @@ def cycle(odom_xy, keys, seen, stamp, x, y, yaw, lx, ly, lyaw, ranges, angles, r
             faded += 1
     cleared = 0
     if n_old > 0 and n > 0:
-        free = np.empty(n)                              # how far each beam proves the space free
-        for j in range(n):
-            r = ranges[j]
-            f = min(r, range_max) if (math.isfinite(r) and r >= range_min) else 0.0
-            if clear_on_max_range:
-                if r == np.inf:
-                    f = range_max
-            elif r >= range_max:
-                f = 0.0
-            free[j] = f
-        kind, a0, step, lo, hi = _beam_geometry(angles)
-        for i in range(n_old):
+        qx = np.empty(n_old)
+        qy = np.empty(n_old)
+        for i in range(n_old):                          # the stored points in the laser frame
             dx, dy = odom_xy[i, 0] - gx, odom_xy[i, 1] - gy
-            px, py = cg * dx + sg * dy, -sg * dx + cg * dy
-            b = _beam_index(math.atan2(py, px), angles, kind, a0, step, lo, hi)
-            if b >= 0:
-                r = math.hypot(px, py)
-                if r >= range_min and r + clear_margin < free[b]:
-                    if keep[i]:
-                        cleared += 1
-                    keep[i] = False
+            qx[i], qy[i] = cg * dx + sg * dy, -sg * dx + cg * dy
+        through = seen_through(qx, qy, ranges, angles, range_min, range_max, clear_margin, clear_on_max_range)
+        for i in range(n_old):
+            if through[i]:
+                if keep[i]:
+                    cleared += 1
+                keep[i] = False
 
     # 4: renew with the valid returns, new points first so they win their cell
     valid = np.empty(n, np.bool_)

@@ -38,10 +38,14 @@ Replan layer: cells registered by ``register_obstacles`` are walls (inflated lik
 more than ``replan_memory`` older than the newest one seen means time restarted (a new run), and the
 layer is cleared rather than left to hold walls for ever.
 
-Learned layer (``learn_obstacles``, fed by the service when ``planner.learn_from_local_map``): cells under
-points the laser saw occupied are walls like replan cells until ``planner.learned_memory`` s after they
-were last seen; seeing a point again refreshes it. There is no clearing by free space: a learned cell that
-is not seen again fades. (Simple on purpose; a wrongly learned cell costs a detour for that long.)
+Learned layer (``learn_scan``, fed with every scan by the service when ``planner.learn_from_laser``), an
+obstacle layer as Nav2's costmaps have: each scan first clears the learned cells it sees through (the local
+map's rule, ``navlib.beams``: the beam at a cell's bearing returns farther than the cell by
+``learned_clear_margin``, or has no return), then marks the cells under its returns as walls until
+``learned_memory`` s after they were last seen. Returns within ``learned_map_tolerance`` of the static map's
+obstacles are not marked: the map has them, and a pose a few centimetres off would draw them again beside
+the wall and narrow a door. Clearing is what lets walls found while searching a block stay for minutes
+without closing passages with stale cells; the timer bounds what is never seen again.
 
 Cost grid reuse: the cost grid (clearance, blocked, costs) for the static map is built once. When the set
 of active replan/learned cells changes, only a window around the cells that changed (plus the distance
@@ -58,6 +62,7 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt, label
 from skimage.draw import line as bresenham
 
+from navlib import beams
 from navlib.maps import OccupancyGrid
 
 from . import search
@@ -313,6 +318,8 @@ class PlannerCore(GridPlanner):
         super().__init__(grid, planner_cfg, robot_cfg)
         self._learned_expiry = np.full(grid.data.shape, -np.inf)  # the same for cells the laser saw occupied
         self.learned_memory = float(planner_cfg.learned_memory)
+        self.learned_clear_margin = max(float(planner_cfg.learned_clear_margin), self.res)
+        self.learned_map_tolerance = float(planner_cfg.learned_map_tolerance)
         # Beyond this many cells from a changed cell, its change moves no clearance that matters.
         self._reach = int(math.ceil(max(self.cfg.cost_distance, self.inflation) / self.res)) + 2
         self._static = self._build(self.static_lethal, None)
@@ -320,6 +327,7 @@ class PlannerCore(GridPlanner):
         self._cached: _CostGrid | None = None            # static + the active cells below, updated in place
         self._cached_active: np.ndarray | None = None
         search.warm_up()
+        beams.warm_up()
 
     # -- cost grid --------------------------------------------------------------------------------------
     def _build(self, lethal: np.ndarray, clearance: np.ndarray | None) -> _CostGrid:
@@ -378,10 +386,50 @@ class PlannerCore(GridPlanner):
         self.clear_replan_layer()
         self._learned_expiry.fill(-np.inf)
 
-    def learn_obstacles(self, points_map: np.ndarray, now: float) -> int:
-        """Mark the cells under ``points_map`` (N x 2, map frame: what the laser saw occupied) as walls of
-        the learned layer until ``now + learned_memory``. Returns how many distinct cells on the map."""
-        return self._mark(self._learned_expiry, points_map, now, self.learned_memory)
+    def learn_scan(self, laser_pose: tuple[float, float, float], ranges: np.ndarray, angles: np.ndarray,
+                   range_min: float, range_max: float, now: float) -> tuple[int, int]:
+        """One scan into the learned layer, the laser at ``laser_pose`` (map frame) at stamp ``now``: first
+        the learned cells it sees through are cleared (``navlib.beams.seen_through`` on the cell centres,
+        ``learned_clear_margin``), then the cells under its returns become walls until ``now +
+        learned_memory``, except returns within ``learned_map_tolerance`` of the static map's obstacles
+        (the map has those; a pose a few cm off would draw them again beside it and narrow a door).
+        Returns (cells marked, cells cleared)."""
+        self._observe_stamp(now)
+        ranges = np.ascontiguousarray(ranges, dtype=np.float64).reshape(-1)
+        angles = np.ascontiguousarray(angles, dtype=np.float64).reshape(-1)
+        if ranges.shape != angles.shape:
+            raise ValueError(f"learn_scan: {len(ranges)} ranges and {len(angles)} angles")
+        lx, ly, lyaw = (float(v) for v in laser_pose)
+        if not (math.isfinite(lx) and math.isfinite(ly) and math.isfinite(lyaw)) or len(ranges) == 0:
+            return 0, 0
+        # clear: the learned cells within range_max of the laser that this scan sees through
+        reach = int(math.ceil(range_max / self.res)) + 1
+        (r_l, c_l), (n_rows, n_cols) = self.grid.world_to_cell((lx, ly))[0], self.grid.shape
+        r0, r1 = max(r_l - reach, 0), min(r_l + reach + 1, n_rows)
+        c0, c1 = max(c_l - reach, 0), min(c_l + reach + 1, n_cols)
+        cleared = 0
+        if r0 < r1 and c0 < c1:
+            rr, cc = np.nonzero(self._learned_expiry[r0:r1, c0:c1] > now)
+            if len(rr):
+                rr, cc = rr + r0, cc + c0
+                xy = self.grid.cell_to_world(np.column_stack((rr, cc)))
+                dx, dy = xy[:, 0] - lx, xy[:, 1] - ly
+                cos, sin = math.cos(lyaw), math.sin(lyaw)
+                through = beams.seen_through(cos * dx + sin * dy, -sin * dx + cos * dy, ranges, angles,
+                                             float(range_min), float(range_max), self.learned_clear_margin,
+                                             True)
+                self._learned_expiry[rr[through], cc[through]] = -np.inf
+                cleared = int(np.count_nonzero(through))
+        # mark: the returns that are not the static map's own obstacles
+        hit = np.isfinite(ranges) & (ranges >= range_min) & (ranges < range_max)
+        a = angles[hit] + lyaw
+        pts = np.column_stack((lx + ranges[hit] * np.cos(a), ly + ranges[hit] * np.sin(a)))
+        cells = self.grid.world_to_cell(pts)
+        inside = self.grid.inside(cells)
+        new = np.zeros(len(pts), bool)
+        new[inside] = self._static.clearance[cells[inside, 0], cells[inside, 1]] >= self.learned_map_tolerance
+        marked = self._mark(self._learned_expiry, pts[new], now, self.learned_memory)
+        return marked, cleared
 
     def learned_cells(self, now: float) -> int:
         """How many cells of the learned layer are walls at ``now``."""

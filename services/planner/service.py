@@ -10,10 +10,12 @@ goal), returned, and published on ``plan`` with reason REPLAN. Requests are answ
 arrival order (the runtime runs every handler on the main thread). The service only ever serves its own
 robot namespace, so another robot's requests never reach this map.
 
-With ``planner.learn_from_local_map``, ``local_map`` (LocalGrid, points in the robot's base frame) is
-also read: its points are put into the map frame at the latest ``pose`` and marked in the core's learned
-layer (what the laser saw stays a wall for ``planner.learned_memory`` s), so later plans and replans go
-around it. A local map before the first pose is skipped.
+With ``planner.learn_from_laser``, ``scan`` (LaserScan) is also read: each scan is put into the map frame
+at the ``pose`` of its stamp (it waits for that pose, or ``POSE_WAIT`` s of scan time, as behavior's grids
+do) and given to the core's learned layer, which clears what the scan sees through and marks what it hits
+(walls the map does not show), so later plans and replans go around them. A replan request carries the
+robot's pose at its stamp; the scans up to that stamp are learned with it before the plan, so in lockstep
+a replan sees exactly the scans before it, whatever order the messages took.
 
 Time: the core is handed message stamps (the goal's, the pose's, the request's), never the wall clock.
 """
@@ -22,16 +24,18 @@ from __future__ import annotations
 
 import argparse
 
-from schemas import Goal, LocalGrid, Path, PathReason, Pose2D, ReplanReply, ReplanRequest, keys
-from services.runtime import Node, run_service, service_parser
+from schemas import Goal, LaserScan, Path, PathReason, Pose2D, ReplanReply, ReplanRequest, keys
+from services.runtime import Node, StampMatcher, interpolate_pose, run_service, service_parser
 from navlib import scenario as scenarios
-from navlib.geometry import from_frame
+from navlib.geometry import compose
 from navlib.mapio import MapError
 from navlib.maps import OccupancyGrid
 
 from .core import NO_PATH, OK, PlannerCore, PlanResult
 
 NAME = "planner"
+POSE_WAIT = 0.5          # s of scan time a scan waits for the pose at its stamp (behavior's grids wait as long)
+MAX_PENDING_SCANS = 10   # scans held meanwhile: 1 s at 10 Hz
 
 
 class PlannerService:
@@ -50,8 +54,10 @@ class PlannerService:
         self.walls = WallJournal(node, cfg.planner.replan_memory)
         for stamp, points in self.walls.load():
             self.core.register_obstacles(points, stamp)
-        if cfg.planner.learn_from_local_map:
-            node.subscribe(keys.LOCAL_MAP, LocalGrid, self.on_local_map)
+        self.sync: StampMatcher[LaserScan, tuple] = StampMatcher(POSE_WAIT, MAX_PENDING_SCANS,
+                                                                 interpolate=interpolate_pose)
+        if cfg.planner.learn_from_laser:
+            node.subscribe(keys.SCAN, LaserScan, self.on_scan, depth=MAX_PENDING_SCANS)
         rows, cols = grid.shape
         node.log.info("map %s: %d x %d cells at %.3f m, inflation %.2f m", grid.source or "-", cols, rows,
                       grid.resolution, self.core.inflation)
@@ -59,15 +65,18 @@ class PlannerService:
     # -- inputs -----------------------------------------------------------------------------------------
     def on_pose(self, msg: Pose2D) -> None:
         self.pose = msg
+        self._learn(self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()))
         if self.waiting_for_pose and self.goal is not None:
             self.waiting_for_pose = False
             self._plan_for_goal(self.goal, msg)
 
-    def on_local_map(self, msg: LocalGrid) -> None:
-        if self.pose is None or len(msg.points) == 0:
-            return
-        p = self.pose.pose
-        self.core.learn_obstacles(from_frame(msg.points, (p.x, p.y, p.yaw)), msg.stamp)
+    def on_scan(self, scan: LaserScan) -> None:
+        self._learn(self.sync.add_primary(scan.stamp, scan))
+
+    def _learn(self, ready: list[tuple[LaserScan, tuple]]) -> None:
+        for scan, pose in ready:
+            self.core.learn_scan(compose(pose, scan.sensor_pose.as_tuple()), scan.ranges, scan.angles,
+                                 scan.range_min, scan.range_max, scan.stamp)
 
     def on_goal(self, goal: Goal) -> None:
         self.goal = goal
@@ -84,6 +93,8 @@ class PlannerService:
         self._publish(self._path(result, PathReason.GOAL, goal.id, stamp))
 
     def on_replan(self, req: ReplanRequest) -> ReplanReply:
+        # The request's start is the robot's pose at its stamp: the scans waiting for it are learned first.
+        self._learn(self.sync.add_secondary(req.stamp, req.start.as_tuple()))
         registered = self.core.register_obstacles(req.obstacles, req.stamp)
         if len(req.obstacles):
             self.walls.add(req.stamp, req.obstacles)

@@ -279,8 +279,10 @@ class PlannerConfig(_Section):
     replan_memory: float = Pos
     allow_unknown: bool
     landmarks: int = Field(ge=0)
-    learn_from_local_map: bool
+    learn_from_laser: bool
     learned_memory: float = Pos
+    learned_clear_margin: float = NonNeg
+    learned_map_tolerance: float = NonNeg
 
 
 class SimBaseConfig(_Section):

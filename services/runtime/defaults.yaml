@@ -233,11 +233,17 @@ planner:
   landmarks: 8                # ALT landmarks for the A* heuristic (0 = octile only). Ours: with 8, MRPB plan
                               # p95 fell from 16.7 to 11.1 ms (back-to-back runs, loaded machine); each costs
                               # one Dijkstra over the map at startup (about 0.3 s per MRPB map, all 8)
-  learn_from_local_map: false # mark what the laser saw occupied (local_map + pose) into a learned layer, so
-                              # replans avoid it (BARN: the planner starts with `map: none`)
-  learned_memory: 10.0        # s a learned cell stays a wall after it was last seen (ours, BARN train: with
-                              # pose from drifting odometry older cells lie off their obstacles and close
-                              # passages; 60 s ended 3 of 50 train worlds in "no path", 10 s none)
+  learn_from_laser: false     # an obstacle layer: what each scan shows occupied becomes a wall of the planner's
+                              # learned layer, what it sees through is cleared (services/planner/core.py), so
+                              # plans and replans avoid what the map does not show (BARN: `map: none`)
+  learned_memory: 10.0        # s a learned cell stays a wall after it was last seen, unless a scan clears it
+                              # first (ours, BARN train, before clearing: with pose from drifting odometry older
+                              # cells lie off their obstacles and close passages; 60 s ended 3 of 50 train
+                              # worlds in "no path", 10 s none)
+  learned_clear_margin: 0.10  # m; a beam clears a learned cell it passes this much beyond (at least one cell):
+                              # local_map.clear_margin's two cells, for the same reason
+  learned_map_tolerance: 0.15 # m; returns this close to the static map's obstacles are the map's, not learned
+                              # (ours: the localizer's p99 error target, issue 12)
 
 sim:
   physics_rate: 50.0          # Hz; integration and collision checks of the virtual base
