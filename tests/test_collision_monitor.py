@@ -224,3 +224,19 @@ def test_lockstep_judges_a_command_on_the_scan_it_answers():
     for seq in range(3, 3 + HELD_SCANS):
         core.hold_scan(0.2, seq, wall(5.0))
     assert 1 not in core.held_scans and len(core.held_scans) == HELD_SCANS
+
+
+def test_a_round_robot_touching_a_wall_may_turn_away_but_a_box_may_not_swing_into_it():
+    """A circle turning on the spot sweeps no ground: with a wall 3 mm from it (inside the corners of the
+    polygon the monitor rolls out) it may still turn, and not drive on. A rectangular footprint with the
+    wall as close to its corner is stopped: its turn would swing the corner into the wall."""
+    m = monitor()
+    side = np.column_stack([np.linspace(-0.5, 0.5, 401), np.full(401, CFG.robot.radius + 0.003)])
+    m.scan(0.0, side)
+    assert m.limit(0.0, 0.0, 1.0).angular == 1.0
+    assert m.limit(0.0, 0.3, 1.0).linear < 0.3
+    box = load_config(overrides=["robot.profile=pioneer3dx"])
+    mb = CollisionMonitor(box.robot, box.collision_monitor)
+    y_side = max(y for _, y in box.robot.footprint_polygon())
+    mb.scan(0.0, np.column_stack([np.linspace(-0.5, 0.5, 401), np.full(401, y_side + 0.003)]))
+    assert mb.limit(0.0, 0.0, 1.0).angular < 1.0

@@ -15,6 +15,10 @@ works (nav2_collision_monitor README: stop, slowdown and approach models, most a
   needs 2 s from 0.6 m/s) is slowed while it can still stop; for the paper robot and the Jackal the
   fixed horizon is the longer at every speed they reach, so nothing changes for them.
 - a scan older than ``scan_timeout`` (or none yet) is no evidence of free space: stop.
+- a circular robot (no ``robot.footprint``) turning on the spot sweeps no ground, so that is not checked
+  (ours). Its polygon here is the 16-gon around the circle, whose corners reach 2 % beyond it: a robot
+  1 cm from a wall, with 1 cm of range noise, saw points inside that ring on most scans and could not
+  turn away from the wall (MRPB shopping_mall_partially_unknown_1 sat 47 s so, then failed).
 
 Pure: numpy and the footprint's numba kernels, no zenoh, no clock (``now`` is the caller's receive
 clock). Points are in the base frame: each scan's returns are placed by the scan's own ``sensor_pose``
@@ -57,6 +61,7 @@ class CollisionMonitor:
     def __init__(self, robot: RobotConfig, cfg: CollisionMonitorConfig):
         self.cfg = cfg
         self.footprint = np.asarray(robot.footprint_polygon(), dtype=np.float64)
+        self.circle = not robot.footprint
         self.reach = robot.radius
         self.decel = float(robot.max_linear_accel)
         self.horizon_max = self.horizon(robot.max_linear)
@@ -106,7 +111,8 @@ class CollisionMonitor:
             elif abs(v) > cfg.slowdown_speed and np.count_nonzero(points_inside(slow_zone, pts)) >= n:
                 v, action = math.copysign(cfg.slowdown_speed, v), "slowdown"
         horizon = self.horizon(v)
-        t_c = collision_time(self.footprint, pts, v, w, horizon, n) if (v or w) else None
+        turn_of_a_circle = v == 0.0 and self.circle
+        t_c = collision_time(self.footprint, pts, v, w, horizon, n) if (v or w) and not turn_of_a_circle else None
         if t_c is not None:
             ratio = t_c / horizon
             v, w = v * ratio, w * ratio
