@@ -233,13 +233,14 @@ planner:
   landmarks: 8                # ALT landmarks for the A* heuristic (0 = octile only). Ours: with 8, MRPB plan
                               # p95 fell from 16.7 to 11.1 ms (back-to-back runs, loaded machine); each costs
                               # one Dijkstra over the map at startup (about 0.3 s per MRPB map, all 8)
-  learn_from_laser: false     # an obstacle layer: what each scan shows occupied becomes a wall of the planner's
+  learn_from_laser: true      # an obstacle layer: what each scan shows occupied becomes a wall of the planner's
                               # learned layer, what it sees through is cleared (services/planner/core.py), so
-                              # plans and replans avoid what the map does not show (BARN: `map: none`)
-  learned_memory: 10.0        # s a learned cell stays a wall after it was last seen, unless a scan clears it
-                              # first (ours, BARN train, before clearing: with pose from drifting odometry older
-                              # cells lie off their obstacles and close passages; 60 s ended 3 of 50 train
-                              # worlds in "no path", 10 s none)
+                              # plans and replans avoid what the map does not show. On as in Nav2's bringup
+                              # (global_costmap: static, obstacle and inflation layers); BARN: `map: none`
+  learned_memory: 300.0       # s a learned cell stays a wall after it was last seen, unless a scan clears it
+                              # first. Ours: walls found going round a block must outlive a lap (MRPB's
+                              # livelocks took 1-3 min a lap); clearing, not the timer, removes what moved.
+                              # BARN train (50 worlds, index % 4 == 0): the same runs with 10 s and 300 s
   learned_clear_margin: 0.10  # m; a beam clears a learned cell it passes this much beyond (at least one cell):
                               # local_map.clear_margin's two cells, for the same reason
   learned_map_tolerance: 0.15 # m; returns this close to the static map's obstacles are the map's, not learned
