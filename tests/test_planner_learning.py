@@ -82,6 +82,11 @@ def test_a_scan_that_sees_through_learned_cells_clears_them_before_they_fade():
     assert cleared == marked and core.learned_cells(2.0) == 0
     r = core.plan(START, GOAL, 2.0)
     assert r.ok and max_y_near(r.poses, 6.0) < 1.0
+    # A laser whose dropouts read as no return (local_map.clear_on_max_range false): they clear nothing.
+    strict = PlannerCore(grid, CFG.planner.model_copy(update={"learned_memory": 300.0}), CFG.robot,
+                         clear_on_max_range=False)
+    learn(strict, wall_scan(), now=1.0)
+    assert learn(strict, np.full(len(ANGLES), np.inf), now=2.0)[1] == 0
 
 
 def test_clearing_needs_the_beam_to_pass_the_cell_by_the_margin():

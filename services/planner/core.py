@@ -314,12 +314,16 @@ class GridPlanner:
 
 
 class PlannerCore(GridPlanner):
-    def __init__(self, grid: OccupancyGrid, planner_cfg, robot_cfg):
+    def __init__(self, grid: OccupancyGrid, planner_cfg, robot_cfg, clear_on_max_range: bool = True):
+        """``clear_on_max_range``: whether the laser's beams without a return clear learned cells up to its
+        range (the service passes ``local_map.clear_on_max_range``, the one setting for what the laser's
+        no-return means)."""
         super().__init__(grid, planner_cfg, robot_cfg)
         self._learned_expiry = np.full(grid.data.shape, -np.inf)  # the same for cells the laser saw occupied
         self.learned_memory = float(planner_cfg.learned_memory)
         self.learned_clear_margin = max(float(planner_cfg.learned_clear_margin), self.res)
         self.learned_map_tolerance = float(planner_cfg.learned_map_tolerance)
+        self.clear_on_max_range = bool(clear_on_max_range)
         # Beyond this many cells from a changed cell, its change moves no clearance that matters.
         self._reach = int(math.ceil(max(self.cfg.cost_distance, self.inflation) / self.res)) + 2
         self._static = self._build(self.static_lethal, None)
@@ -417,7 +421,7 @@ class PlannerCore(GridPlanner):
                 cos, sin = math.cos(lyaw), math.sin(lyaw)
                 through = beams.seen_through(cos * dx + sin * dy, -sin * dx + cos * dy, ranges, angles,
                                              float(range_min), float(range_max), self.learned_clear_margin,
-                                             True)
+                                             self.clear_on_max_range)
                 self._learned_expiry[rr[through], cc[through]] = -np.inf
                 cleared = int(np.count_nonzero(through))
         # mark: the returns that are not the static map's own obstacles

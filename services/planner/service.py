@@ -42,7 +42,7 @@ class PlannerService:
     def __init__(self, node: Node, grid: OccupancyGrid):
         self.node = node
         cfg = node.config
-        self.core = PlannerCore(grid, cfg.planner, cfg.robot)
+        self.core = PlannerCore(grid, cfg.planner, cfg.robot, cfg.local_map.clear_on_max_range)
         self.goal: Goal | None = None
         self.pose: Pose2D | None = None
         self.waiting_for_pose = False

@@ -50,7 +50,8 @@ local_map:
   memory: 4.0                 # s; points not re-seen by the laser fade after this long
   clear_margin: 0.10          # m; a point is seen through when a beam passes it by this much farther
                               #   (two cells: range noise and cell rounding never clear a real obstacle)
-  clear_on_max_range: true    # a beam with no return (inf or >= range_max) clears up to range_max;
+  clear_on_max_range: true    # a beam with no return (inf or >= range_max) clears up to range_max (here and in
+                              #   the planner's learned layer);
                               #   false for lasers whose dropouts read as max range
   odom_wait: 0.5              # s (by stamps) to wait for odometry at a scan's stamp before using the latest
   max_stamp_lag: 2.0          # s a scan's stamp may lag odometry's latest; older ones are refused, counted
