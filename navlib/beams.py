@@ -6,7 +6,8 @@ margin, or (``clear_on_max_range``) the beam had no return (inf) and the point l
 NaN and returns below ``range_min`` prove nothing. A point outside the field of view is not seen through.
 
 The local map clears its stored points with this rule, and the planner's learned layer its cells: one
-rule, so what the robot's local map forgets, the planner forgets too. Compiled by numba (``cache=True``);
+rule, so what the robot's local map forgets, the planner forgets too. ``scan_points`` is the other half:
+what a scan hits, as points (the collision monitor's and the learned layer's). Compiled by numba (``cache=True``);
 ``fn.py_func`` is the same code uncompiled, which the tests run too.
 """
 
@@ -109,6 +110,18 @@ def seen_through(px, py, ranges, angles, range_min, range_max, clear_margin, cle
             r = math.hypot(px[i], py[i])
             out[i] = r >= range_min and r + clear_margin < free[b]
     return out
+
+
+def scan_points(angles: np.ndarray, ranges: np.ndarray, range_min: float, range_max: float,
+                sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """The returns of a scan (``ranges[i]`` at bearing ``angles[i]`` in the laser frame) as N x 2 points in
+    the frame the laser's ``sensor_pose`` (x, y, yaw) is given in; no-returns (NaN, inf, below
+    ``range_min``, at or above ``range_max``) dropped."""
+    r = np.asarray(ranges, dtype=np.float64)
+    a = np.asarray(angles, dtype=np.float64)
+    ok = np.isfinite(r) & (r >= range_min) & (r < range_max)
+    lx, ly, lyaw = sensor_pose
+    return np.column_stack([lx + r[ok] * np.cos(a[ok] + lyaw), ly + r[ok] * np.sin(a[ok] + lyaw)])
 
 
 def warm_up() -> None:

@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from navlib.footprint import ROLLOUT_STEP, collision_time, points_inside, swept
-from services.motor_bridge.collision_monitor import CollisionMonitor, scan_points
+from navlib.beams import scan_points
+from services.motor_bridge.collision_monitor import CollisionMonitor
 from services.motor_bridge.core import MotorBridgeCore
 from services.runtime import load_config
 
@@ -109,14 +110,14 @@ def test_swept_zone_reaches_ahead_by_the_distance():
 
 
 def test_scan_points_drop_no_returns():
-    pts = scan_points(-math.pi / 2, math.pi / 2, np.array([1.0, np.nan, np.inf], np.float32), 0.02, 5.6)
+    pts = scan_points(-math.pi / 2 + math.pi / 2 * np.arange(3), np.array([1.0, np.nan, np.inf], np.float32), 0.02, 5.6)
     np.testing.assert_allclose(pts, [[0.0, -1.0]], atol=1e-6)
 
 
 def test_scan_points_are_placed_by_the_lasers_mount():
     """A laser 0.3 m ahead of the base origin looking backwards sees a return at 0.2 m: 0.1 m ahead of the
     origin, not 0.2 m behind it (a mount taken as the origin would put obstacles in the wrong place)."""
-    pts = scan_points(0.0, 0.1, np.array([0.2], np.float32), 0.02, 5.6, (0.3, 0.05, math.pi))
+    pts = scan_points(np.array([0.0]), np.array([0.2], np.float32), 0.02, 5.6, (0.3, 0.05, math.pi))
     np.testing.assert_allclose(pts, [[0.1, 0.05]], atol=1e-9)
 
 

@@ -46,17 +46,6 @@ class Action:
     scale: float       # the factor applied to the linear speed (1 = untouched)
 
 
-def scan_points(angle_min: float, angle_increment: float, ranges: np.ndarray, range_min: float,
-                range_max: float, sensor_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
-    """The returns of a scan as N x 2 points in the base frame (the laser at ``sensor_pose`` = x, y, yaw in
-    the base frame, the scan's own ``sensor_pose``); no-returns dropped."""
-    r = np.asarray(ranges, dtype=np.float64)
-    a = angle_min + angle_increment * np.arange(len(r))
-    ok = np.isfinite(r) & (r >= range_min) & (r < range_max)
-    lx, ly, lyaw = sensor_pose
-    return np.column_stack([lx + r[ok] * np.cos(a[ok] + lyaw), ly + r[ok] * np.sin(a[ok] + lyaw)])
-
-
 class CollisionMonitor:
     def __init__(self, robot: RobotConfig, cfg: CollisionMonitorConfig):
         self.cfg = cfg

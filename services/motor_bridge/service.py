@@ -17,10 +17,10 @@ import time
 
 from schemas import (BaseCommand, BaseState, EStop, LaserScan, MotorBridgeStatus, Odometry, Pose, SimClock,
                      VelocityCommand, keys)
+from navlib.beams import scan_points
 from services.runtime import Node, run_service, service_parser
 from services.runtime.state_store import StateError, StateStore
 
-from .collision_monitor import scan_points
 from .core import MotorBridgeCore, Output
 
 POLL_PERIOD = 0.02     # s between reads of a hardware backend
@@ -113,7 +113,7 @@ class MotorBridgeService:
             self.send(out, cmd.stamp, cmd.scan_seq)
 
     def on_scan(self, scan: LaserScan) -> None:
-        pts = scan_points(scan.angle_min, scan.angle_increment, scan.ranges, scan.range_min, scan.range_max,
+        pts = scan_points(scan.angles, scan.ranges, scan.range_min, scan.range_max,
                           scan.sensor_pose.as_tuple())
         if self.clock == "base":             # lockstep: the command that answers it is judged on it
             self.core.hold_scan(self.now(), scan.seq, pts)

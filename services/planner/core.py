@@ -425,9 +425,7 @@ class PlannerCore(GridPlanner):
                 self._learned_expiry[rr[through], cc[through]] = -np.inf
                 cleared = int(np.count_nonzero(through))
         # mark: the returns that are not the static map's own obstacles
-        hit = np.isfinite(ranges) & (ranges >= range_min) & (ranges < range_max)
-        a = angles[hit] + lyaw
-        pts = np.column_stack((lx + ranges[hit] * np.cos(a), ly + ranges[hit] * np.sin(a)))
+        pts = beams.scan_points(angles, ranges, range_min, range_max, (lx, ly, lyaw))
         cells = self.grid.world_to_cell(pts)
         inside = self.grid.inside(cells)
         new = np.zeros(len(pts), bool)

@@ -54,9 +54,10 @@ class PlannerService:
         self.walls = WallJournal(node, cfg.planner.replan_memory)
         for stamp, points in self.walls.load():
             self.core.register_obstacles(points, stamp)
-        self.sync: StampMatcher[LaserScan, tuple] = StampMatcher(POSE_WAIT, MAX_PENDING_SCANS,
-                                                                 interpolate=interpolate_pose)
+        # scans waiting for the pose at their stamp; None without the learned layer (no scan is read)
+        self.sync: StampMatcher[LaserScan, tuple] | None = None
         if cfg.planner.learn_from_laser:
+            self.sync = StampMatcher(POSE_WAIT, MAX_PENDING_SCANS, interpolate=interpolate_pose)
             node.subscribe(keys.SCAN, LaserScan, self.on_scan, depth=MAX_PENDING_SCANS)
         rows, cols = grid.shape
         node.log.info("map %s: %d x %d cells at %.3f m, inflation %.2f m", grid.source or "-", cols, rows,
@@ -65,7 +66,8 @@ class PlannerService:
     # -- inputs -----------------------------------------------------------------------------------------
     def on_pose(self, msg: Pose2D) -> None:
         self.pose = msg
-        self._learn(self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()))
+        if self.sync is not None:
+            self._learn(self.sync.add_secondary(msg.stamp, msg.pose.as_tuple()))
         if self.waiting_for_pose and self.goal is not None:
             self.waiting_for_pose = False
             self._plan_for_goal(self.goal, msg)
@@ -94,7 +96,8 @@ class PlannerService:
 
     def on_replan(self, req: ReplanRequest) -> ReplanReply:
         # The request's start is the robot's pose at its stamp: the scans waiting for it are learned first.
-        self._learn(self.sync.add_secondary(req.stamp, req.start.as_tuple()))
+        if self.sync is not None:
+            self._learn(self.sync.add_secondary(req.stamp, req.start.as_tuple()))
         registered = self.core.register_obstacles(req.obstacles, req.stamp)
         if len(req.obstacles):
             self.walls.add(req.stamp, req.obstacles)
