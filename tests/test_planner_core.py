@@ -9,6 +9,7 @@ import pytest
 
 from zenav.testing import MRPB_DATA
 from scipy.ndimage import distance_transform_edt
+from scipy.spatial import cKDTree
 
 from services.planner.core import PlannerCore
 from services.runtime import load_config
@@ -293,3 +294,82 @@ def test_default_scenario_plans_around_its_obstacles():
     assert result.ok, result.message
     assert min_clearance_along(grid, result.poses) >= RADIUS
     assert result.length > 8.0   # not through the crate on the straight line
+
+
+# --- centring ----------------------------------------------------------------------------------------------
+def box_clearance(grid: OccupancyGrid, xy: np.ndarray, step: float = 0.01) -> float:
+    """Least distance from the polyline ``xy`` (sampled every ``step``) to an occupied cell's square,
+    brute force over every occupied cell (independent of the planner's kernels)."""
+    rows, cols = np.nonzero(grid.data == OCCUPIED)
+    res = grid.resolution
+    centres = np.column_stack((grid.origin[0] + (cols + 0.5) * res, grid.origin[1] + (rows + 0.5) * res))
+    pts = np.vstack([np.linspace(a, b, max(2, int(math.ceil(np.hypot(*(b - a)) / step)) + 1))
+                     for a, b in zip(xy[:-1], xy[1:])])
+    # the nearest square's centre is within half a diagonal of the nearest centre's distance: the 32
+    # nearest centres hold it unless the 32nd is that close too (then all within that reach are used)
+    tree = cKDTree(centres)
+    k = min(32, len(centres))
+    dist, idx = tree.query(pts, k=k)
+    dist, idx = dist.reshape(len(pts), k), idx.reshape(len(pts), k)
+
+    def squares(p, c):
+        return np.hypot(np.maximum(np.abs(p[..., 0] - c[..., 0]) - res / 2, 0.0),
+                        np.maximum(np.abs(p[..., 1] - c[..., 1]) - res / 2, 0.0))
+
+    best = float(squares(pts[:, None, :], centres[idx]).min())
+    reach = dist[:, 0] + res * math.sqrt(0.5) + 1e-9
+    for i in np.nonzero((dist[:, -1] <= reach) & (k < len(centres)))[0]:
+        best = min(best, float(squares(pts[i], centres[tree.query_ball_point(pts[i], reach[i])]).min()))
+    return best
+
+
+def even_door(cells: int, resolution: float = 0.1) -> OccupancyGrid:
+    """A 6 x 4 m room split by a one-cell wall at x = 3 m with a door ``cells`` cells wide in it, the
+    grid built cell by cell (no rasterizing): MRPB office01add's 0.6 m door is 6 cells of 0.1 m."""
+    n_rows, n_cols = int(round(4 / resolution)), int(round(6 / resolution))
+    data = np.zeros((n_rows, n_cols), np.int8)
+    data[[0, -1], :] = OCCUPIED
+    data[:, [0, -1]] = OCCUPIED
+    wall = n_cols // 2
+    data[:, wall] = OCCUPIED
+    lo = n_rows // 2 - cells // 2
+    data[lo:lo + cells, wall] = 0
+    return OccupancyGrid(data, resolution)
+
+
+def test_a_door_an_even_number_of_cells_wide_is_passed_through_its_middle():
+    """Through a 0.6 m door of 0.1 m cells no cell centre is the middle: the grid path keeps 0.25 m on
+    one side, under the 0.27 m behavior asks of a path (robot radius + min_margin); centred, 0.30 m on
+    both. Off (centre_margin 0), the same plan keeps 0.25 m."""
+    grid = even_door(6)
+    start, goal = (1.0, 1.23), (5.0, 2.77)
+    centred = core_for(grid).plan(start, goal, now=0.0)
+    plain = core_for(grid, centre_margin=0.0).plan(start, goal, now=0.0)
+    assert centred.ok and plain.ok
+    assert box_clearance(grid, plain.poses[:, :2]) == pytest.approx(0.25, abs=1e-6)
+    assert box_clearance(grid, centred.poses[:, :2]) == pytest.approx(0.30, abs=0.011)
+    assert centred.length <= plain.length * 1.01
+    # an odd door's middle is a cell centre already: nothing to gain, the plan keeps it
+    odd = even_door(7)
+    assert box_clearance(odd, core_for(odd).plan(start, goal, now=0.0).poses[:, :2]) == pytest.approx(0.35, abs=1e-6)
+
+
+@needs_mrpb
+def test_centring_never_brings_a_path_closer_to_a_wall_and_moves_it_at_most_a_cell():
+    """Every MRPB test: the centred path's least distance to the map's occupied squares is no smaller
+    than the grid path's, and every centred vertex lies within one cell of the grid path."""
+    checked = 0
+    for yaml_path in sorted(MRPB.glob("*/map.yaml")):
+        grid = load_map_yaml(yaml_path)
+        on, off = core_for(grid), core_for(grid, centre_margin=0.0)
+        for (sx, sy, _), (gx, gy, _) in load_mrpb_tests(yaml_path.parent):
+            a, b = off.plan((sx, sy), (gx, gy), 0.0), on.plan((sx, sy), (gx, gy), 0.0)
+            assert a.ok and b.ok
+            assert box_clearance(grid, b.poses[:, :2], 0.02) >= box_clearance(grid, a.poses[:, :2], 0.02) - 1e-3
+            seg_a, seg_b = a.poses[:-1, :2], a.poses[1:, :2]
+            d = seg_b - seg_a
+            for p in b.poses[:, :2]:
+                t = np.clip(((p - seg_a) * d).sum(1) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+                assert np.hypot(*(seg_a + t[:, None] * d - p).T).min() <= grid.resolution * 1.01
+            checked += 1
+    assert checked >= 20

@@ -4,6 +4,7 @@ old one (bench/planner_baseline.py) on every MRPB test."""
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -153,3 +154,38 @@ def test_new_plans_are_collision_free_and_at_most_1_percent_longer_than_the_old_
             assert b.length <= 1.01 * a.length, (yaml_path.parent.name, a.length, b.length)
             checked += 1
     assert checked >= 20
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_simplify_keeps_the_ends_and_leaves_out_only_vertices_within_the_tolerance(compiled):
+    fn = search.simplify if compiled else search.simplify.py_func
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        xy = np.cumsum(rng.normal(0.0, 0.1, (int(rng.integers(2, 60)), 2)), axis=0)
+        tol = float(rng.uniform(0.005, 0.1))
+        kept = fn(xy, tol)
+        assert kept[0] == 0 and kept[-1] == len(xy) - 1 and np.all(np.diff(kept) > 0)
+        out = xy[kept]
+        a, d = out[:-1], np.diff(out, axis=0)
+        for p in xy:
+            t = np.clip(((p - a) * d).sum(1) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+            assert np.hypot(*(a + t[:, None] * d - p).T).min() <= tol + 1e-12
+    line = np.column_stack((np.linspace(0, 1, 11), np.zeros(11)))
+    assert list(fn(line, 1e-6)) == [0, 10]           # a straight run is its two ends
+
+
+def test_centre_path_compiled_and_uncompiled_agree_and_never_lose_clearance():
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        lethal = rng.random((20, 24)) < 0.15
+        xy = rng.uniform(0.3, 1.9, (int(rng.integers(2, 6)), 2))
+        args = (np.ascontiguousarray(xy), lethal, 0.0, 0.0, 0.1, 0.35, 0.1, 10)
+        a, b = search.centre_path(*args), search.centre_path.py_func(*args)
+        np.testing.assert_allclose(a, b, atol=1e-12)
+        assert np.allclose(a[0], xy[0]) and np.allclose(a[-1], xy[-1])
+        plain = search.centre_path(np.ascontiguousarray(xy), lethal, 0.0, 0.0, 0.1, 0.35, 0.0, 10)
+        assert plain.shape == a.shape                    # the same samples, none moved
+        for p, q in zip(a, plain):
+            assert math.hypot(*(p - q)) <= 0.1 + 1e-12   # at most one cell
+            here = search._box_clearance(q[0], q[1], lethal, 0.0, 0.0, 0.1, 6, 0.35)
+            assert search._box_clearance(p[0], p[1], lethal, 0.0, 0.0, 0.1, 6, 0.35) >= here - 1e-12

@@ -26,6 +26,15 @@ the points between Bresenham cells: clearance is 1-Lipschitz) and it costs no mo
 searched path it replaces. The first rule keeps the smoothed path off obstacles; the second keeps what
 the distance cost bought: a shortcut that would hug a wall the search stayed away from is refused.
 
+Centring (``planner.centre_margin``): the smoothed path still runs through cell centres, and in a passage
+an even number of cells wide no centre is its middle (a 0.6 m door at 0.1 m cells leaves the best centre
+0.25 m from one side and 0.35 m from the other, under the robot's 0.27 m minimum clearance). So the path
+is sampled every cell, and each sample closer than ``inflation + centre_margin`` to an obstacle cell's
+square is moved across the path, by up to one cell, to where it is farthest from them (counted up to that
+distance; of equal offsets the smallest): the door's samples move half a cell to its middle, 0.30 m from
+both sides. Samples already that clear, and the ends, stay. The samples that do not bend the path by more
+than a tenth of a cell are dropped again (Ramer-Douglas-Peucker), so straight stretches are two vertices.
+
 Start and goal: a start in blocked cells (a robot close to a wall) is led to the nearest unblocked cell
 within one robot diameter that a straight line reaches without crossing an obstacle cell; the path then
 begins at the robot's own position. A goal that only the inflation covers is moved at most a robot
@@ -71,6 +80,9 @@ OK, NO_PATH, ERROR = "ok", "no_path", "error"
 # A shortcut may cost this much more than the stretch of searched path it replaces: the two measures
 # differ slightly (mean cell cost along a line vs. the search's per-step average), not the intent.
 SHORTCUT_COST_SLACK = 1.02
+# Centring tries this many offsets each side of a sample (a tenth of a cell apart), and the centred path's
+# vertices are thinned to those that bend it by more than this fraction of a cell (ours: 1 cm at 0.1 m).
+CENTRE_STEPS, CENTRE_TOLERANCE = 10, 0.1
 
 
 @dataclass
@@ -161,6 +173,10 @@ class GridPlanner:
 
     def _smooth(self, cg, cells: np.ndarray) -> np.ndarray:
         raise NotImplementedError
+
+    def _refine(self, cg, xy: np.ndarray) -> np.ndarray:
+        """The smoothed path (map frame, start and goal included) as it is published; unchanged here."""
+        return xy
 
     def _clearance(self, lethal: np.ndarray) -> np.ndarray:
         if not lethal.any():
@@ -273,6 +289,7 @@ class GridPlanner:
             xy[-1] = goal
         else:
             notes.append(f"goal moved {np.hypot(*(xy[-1] - goal)):.2f} m out of the inflated area")
+        xy = self._refine(cg, xy)
         if len(xy) == 1:
             xy = np.vstack([xy, xy])
         poses = _poses_along(xy, goal_yaw)
@@ -448,6 +465,17 @@ class PlannerCore(GridPlanner):
 
     def _smooth(self, cg: _CostGrid, cells: np.ndarray) -> np.ndarray:
         return cells[search.smooth(cells, cg.clearance, cg.costs, self.inflation + self.res, SHORTCUT_COST_SLACK)]
+
+    def _refine(self, cg: _CostGrid, xy: np.ndarray) -> np.ndarray:
+        """Centring (see the module docstring): the path sampled every cell, each sample less than
+        ``inflation + centre_margin`` from the lethal cells moved across the path by up to one cell to
+        where it is clearest, then the collinear samples dropped again."""
+        if self.cfg.centre_margin <= 0.0 or len(xy) < 2:
+            return xy
+        ox, oy = float(self.grid.origin[0]), float(self.grid.origin[1])
+        dense = search.centre_path(np.ascontiguousarray(xy, dtype=np.float64), cg.lethal, ox, oy, self.res,
+                                   self.inflation + self.cfg.centre_margin, self.res, CENTRE_STEPS)
+        return dense[search.simplify(dense, CENTRE_TOLERANCE * self.res)]
 
 
 def _no_corner_cuts(blocked: np.ndarray, cells: np.ndarray) -> np.ndarray:

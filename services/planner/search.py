@@ -1,4 +1,5 @@
-"""The planner's compiled kernels: A* over the cost grid and the line-of-sight shortcut test.
+"""The planner's compiled kernels: A* over the cost grid, the line-of-sight shortcut test, and the
+sub-cell centring of the smoothed path (``centre_path``, ``simplify``).
 
 Each kernel is one plain Python function compiled by numba (``cache=True``: compiled once per machine,
 loaded from ``__pycache__`` after that). ``fn.py_func`` is the same function uncompiled; the tests run
@@ -281,9 +282,118 @@ def _allowed(cells, clearance, costs, prefix, i, j, min_clearance, slack):
                        slack * (prefix[j] - prefix[i]))
 
 
+@njit(cache=True, nogil=True)
+def _box_clearance(x, y, lethal, ox, oy, res, reach, cap):
+    """Distance (m) from the point (x, y) to the nearest lethal cell's square, looked for within ``reach``
+    cells of the point's own cell, capped at ``cap`` (also what no lethal cell within reach gives)."""
+    n_rows, n_cols = lethal.shape
+    c0 = int(math.floor((x - ox) / res))
+    r0 = int(math.floor((y - oy) / res))
+    best = cap * cap
+    half = 0.5 * res
+    for r in range(max(r0 - reach, 0), min(r0 + reach + 1, n_rows)):
+        cy = oy + (r + 0.5) * res
+        dy = max(abs(y - cy) - half, 0.0)
+        if dy * dy >= best:
+            continue
+        for c in range(max(c0 - reach, 0), min(c0 + reach + 1, n_cols)):
+            if lethal[r, c]:
+                cx = ox + (c + 0.5) * res
+                dx = max(abs(x - cx) - half, 0.0)
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best = d2
+    return math.sqrt(best)
+
+
+@njit(cache=True, nogil=True)
+def centre_path(xy, lethal, ox, oy, res, target, shift, steps):
+    """The polyline ``xy`` (map frame, m) sampled every cell, each inner sample moved across the path by
+    up to ``shift`` m (``steps`` offsets each side) to where it is farthest from the lethal cells' squares,
+    counted up to ``target``: samples already ``target`` clear stay where they are, and of equally clear
+    offsets the smallest wins. The ends stay. A grid path runs through cell centres, and in a passage an
+    even number of cells wide no centre is the middle: a 0.6 m door at 0.1 m cells leaves 0.25 m on one
+    side; moved half a cell, 0.30 m on both."""
+    n = xy.shape[0]
+    total = 0
+    for k in range(n - 1):
+        total += max(int(math.ceil(math.hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1]) / res)), 1)
+    out = np.empty((total + 1, 2))
+    reach = int(math.ceil((target + shift) / res)) + 1
+    m = 0
+    for k in range(n - 1):
+        ax, ay = xy[k, 0], xy[k, 1]
+        dx, dy = xy[k + 1, 0] - ax, xy[k + 1, 1] - ay
+        length = math.hypot(dx, dy)
+        parts = max(int(math.ceil(length / res)), 1)
+        nx, ny = (-dy / length, dx / length) if length > 0.0 else (0.0, 0.0)
+        for i in range(parts):
+            t = i / parts
+            px, py = ax + t * dx, ay + t * dy
+            out[m, 0], out[m, 1] = px, py
+            if m > 0 and length > 0.0:
+                here = _box_clearance(px, py, lethal, ox, oy, res, reach, target)
+                if here < target:
+                    best, best_o = here, 0.0
+                    for j in range(1, steps + 1):
+                        o = shift * j / steps
+                        for sgn in (1.0, -1.0):
+                            c = _box_clearance(px + sgn * o * nx, py + sgn * o * ny, lethal, ox, oy, res,
+                                               reach, target)
+                            if c > best + 1e-9:
+                                best, best_o = c, sgn * o
+                    out[m, 0], out[m, 1] = px + best_o * nx, py + best_o * ny
+            m += 1
+    out[m, 0], out[m, 1] = xy[n - 1, 0], xy[n - 1, 1]
+    return out[:m + 1]
+
+
+@njit(cache=True, nogil=True)
+def simplify(xy, tolerance):
+    """Indices of the vertices of ``xy`` the Ramer-Douglas-Peucker simplification keeps: every vertex left
+    out lies within ``tolerance`` of the kept polyline (the ends are kept)."""
+    n = xy.shape[0]
+    keep = np.zeros(n, dtype=np.bool_)
+    keep[0] = True
+    keep[n - 1] = True
+    stack = np.empty((n, 2), dtype=np.int64)
+    top = 0
+    stack[0, 0], stack[0, 1] = 0, n - 1
+    top = 1
+    while top > 0:
+        top -= 1
+        a, b = stack[top, 0], stack[top, 1]
+        if b - a < 2:
+            continue
+        ax, ay = xy[a, 0], xy[a, 1]
+        dx, dy = xy[b, 0] - ax, xy[b, 1] - ay
+        l2 = dx * dx + dy * dy
+        worst, at = -1.0, -1
+        for i in range(a + 1, b):
+            px, py = xy[i, 0] - ax, xy[i, 1] - ay
+            if l2 > 0.0:
+                t = min(max((px * dx + py * dy) / l2, 0.0), 1.0)
+                ex, ey = px - t * dx, py - t * dy
+            else:
+                ex, ey = px, py
+            d = math.hypot(ex, ey)
+            if d > worst:
+                worst, at = d, i
+        if worst > tolerance:
+            keep[at] = True
+            stack[top, 0], stack[top, 1] = a, at
+            stack[top + 1, 0], stack[top + 1, 1] = at, b
+            top += 2
+    return np.nonzero(keep)[0]
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny grid, so the first plan is not slow."""
     costs = np.ones((4, 4))
     lm = landmarks(costs, 0, 2)
     cells, _ = astar(costs, 0, 0, 3, 3, 1.0, lm, lm[15])
     smooth(cells, np.full((4, 4), 1.0), costs, 0.0, 1.02)
+    lethal = np.zeros((4, 4), dtype=np.bool_)
+    lethal[0, 3] = True
+    path = centre_path(np.array([[0.5, 0.5], [3.5, 0.5], [3.5, 3.5]]), lethal, 0.0, 0.0, 1.0, 1.0, 0.5, 2)
+    simplify(path, 0.01)

@@ -283,6 +283,7 @@ class PlannerConfig(_Section):
     learned_memory: float = Pos
     learned_clear_margin: float = NonNeg
     learned_map_tolerance: float = NonNeg
+    centre_margin: float = NonNeg
 
 
 class SimBaseConfig(_Section):

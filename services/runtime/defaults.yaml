@@ -246,6 +246,10 @@ planner:
                               # local_map.clear_margin's two cells, for the same reason
   learned_map_tolerance: 0.15 # m; returns this close to the static map's obstacles are the map's, not learned
                               # (ours: the localizer's p99 error target, issue 12)
+  centre_margin: 0.10         # m beyond the blocked distance within which the path is centred across by up to
+                              # a cell (services/planner/core.py, "Centring"): a grid path in a door an even
+                              # number of cells wide runs half a cell off its middle. Ours: behavior's
+                              # safety_margin, the clearance FSTM aims for. 0 = off
 
 sim:
   physics_rate: 50.0          # Hz; integration and collision checks of the virtual base
