@@ -257,6 +257,70 @@ def test_cfm_reads_the_passage_cfm_lookahead_ahead_and_is_centred_when_it_enters
     assert contour_following(desk_in_corridor(0.6, 1.5), (1.0, 0.0), B, ROBOT, ahead=False) is None
 
 
+def test_on_a_clear_path_cfm_lets_the_plan_turn_out_of_the_corridor():
+    """A 0.88 m corridor along x (MRPB office01add's): with the plan's way along it, CFM centres; with the
+    way turned out of it (a door off the corridor, GTM's target 0.8 m away at 90 deg) it does not, and
+    GTM takes the turn. The cut is cfm_path_turn (45 deg): at 40 deg CFM still centres, at 50 not."""
+    pts = np.vstack((wall(-2.0, 0.44, 3.0, 0.44), wall(-2.0, -0.44, 3.0, -0.44)))
+    turn = math.radians(B.cfm_path_turn)
+    def towards(deg):
+        return (0.8 * math.cos(math.radians(deg)), 0.8 * math.sin(math.radians(deg)))
+    assert contour_following(pts, towards(0), B, ROBOT, max_turn=turn) is not None
+    assert contour_following(pts, towards(-90), B, ROBOT, max_turn=turn) is None
+    assert contour_following(pts, towards(-90), B, ROBOT) is not None      # FSTM's CFM: no such rule
+    assert contour_following(pts, towards(-40), B, ROBOT, max_turn=turn) is not None
+    assert contour_following(pts, towards(-50), B, ROBOT, max_turn=turn) is None
+
+
+def test_at_a_door_off_a_corridor_the_robot_turns_in_with_the_plan():
+    """A 0.88 m corridor along x with a 0.7 m door in its lower wall; the plan turns down through the
+    door 0.3 m ahead of the robot. CFM must not carry the robot on along the corridor (MRPB office01add_2
+    drove past its door so, round the building and out of it): every cycle aims into the door."""
+    pts = np.vstack((wall(-3.0, 0.44, 3.0, 0.44), wall(-3.0, -0.44, 0.05, -0.44), wall(0.75, -0.44, 3.0, -0.44),
+                     wall(0.05, -0.44, 0.05, -2.0), wall(0.75, -0.44, 0.75, -2.0)))
+    core = BehaviorCore(CFG)
+    core.set_goal((0.4, -3.0, -math.pi / 2), 0.3, "door")
+    assert core.set_plan(np.array([[-2.0, 0.0, 0.0], [0.4, 0.0, -math.pi / 2], [0.4, -3.0, -math.pi / 2]]), "door")
+    pose = (0.1, 0.0, 0.0)
+    decisions = steps(core, pose, pts - np.array(pose[:2]), 2 * B.hysteresis_cycles + 2)
+    assert {d.module for d in decisions} <= {Module.GTM, Module.CFM}
+    for d in decisions:
+        assert math.degrees(math.atan2(d.subgoal[1], d.subgoal[0])) < -40.0, d
+
+
+def test_cfm_aims_at_the_middle_of_the_narrower_of_its_two_readings():
+    """A 0.88 m corridor (y = +-0.44) whose last 0.3 m before a room is 0.68 m, the left jamb standing in
+    to y = 0.24 from x = 0.4 (office01add's door: 0.7 m, then 0.6 m): at the robot the middle is y = 0,
+    at the station 0.5 m ahead y = -0.10. CFM aims at the narrower reading's, where the margin is least;
+    the mean of the two (-0.05) would carry the robot in 5 cm off the narrow part's middle."""
+    pts = np.vstack((wall(-2.0, 0.44, 0.4, 0.44), wall(0.4, 0.24, 0.7, 0.24), wall(0.4, 0.24, 0.4, 0.44),
+                     wall(-2.0, -0.44, 0.7, -0.44)))
+    res = contour_following(pts, (1.0, 0.0), B, ROBOT)
+    assert res is not None and res.width == pytest.approx(0.68, abs=0.02)
+    assert res.target[1] == pytest.approx(-0.10, abs=0.015)
+    assert res.target[0] == pytest.approx(B.cfm_lookahead, abs=0.1)
+
+
+def test_a_path_a_few_centimetres_off_a_door_it_fits_is_shifted_not_blocked():
+    """A 0.6 m door 1 m ahead, the plan through a point 4 cm beside its middle (a pose 4 cm off): the
+    plan clips a jamb by the 0.27 m minimum clearance (robot radius + min_margin); moved across it by the
+    least step that clears (1 cm: then 3 cm beside the middle, 0.27 m from the jamb) it is clear, and GTM
+    aims at the moved target. 9 cm off is beyond path_shift (0.05 m) plus the 3 cm spare: blocked. With
+    path_shift 0 the 4 cm case is blocked."""
+    door = np.vstack((wall(1.0, 0.3, 1.0, 2.0), wall(1.0, -0.3, 1.0, -2.0), wall(1.0, 0.3, 1.2, 0.3),
+                      wall(1.0, -0.3, 1.2, -0.3), wall(1.2, 0.3, 1.2, 2.0), wall(1.2, -0.3, 1.2, -2.0)))
+    def gtm_through(offset, cfg=B):
+        plan = gtm.PlanTracker(np.array([[0.0, offset], [4.0, offset]]))
+        return gtm.goal_tracking(plan, (0.0, 0.0, 0.0), door, cfg, ROBOT)
+    near = gtm_through(0.04)
+    assert not near.blocked and near.shift == pytest.approx(-0.01, abs=1e-9)
+    assert near.target[1] == pytest.approx(0.04 + near.shift, abs=1e-9)
+    assert not gtm_through(0.075).blocked and gtm_through(0.09).blocked
+    assert gtm_through(0.04, B.model_copy(update={"path_shift": 0.0})).blocked
+    centred = gtm_through(0.0)
+    assert not centred.blocked and centred.shift == 0.0
+
+
 def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():
     assert contour_following(wall(-2.0, 0.4, 3.0, 0.4), (1.0, 0.0), B, ROBOT) is None
     hall = np.vstack((wall(-2.0, 0.4, 3.0, 0.4), wall(-2.0, -1.2, 3.0, -1.2)))

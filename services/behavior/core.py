@@ -144,10 +144,13 @@ class BehaviorCore(GoalHolder):
         release = self.b.cfm_release if self.module == Module.CFM else 0.0    # CFM's hysteresis
         # CFM reads the passage ahead too while the global path is clear (the way ahead is the plan's); an
         # FSTM subgoal round an obstacle would draw it into side passages (BARN train world 181)
-        if fstm is not None and fstm.feasible:
+        # FSTM's path (the paper's CFM); on a clear path, the plan's way, while the passage runs where the
+        # plan goes (at a door off a corridor the plan turns out of it, and GTM takes the robot through)
+        if not triggered and self.b.cfm_on_path:
+            cfm = contour_following(pts, gtm.target, self.b, self.robot, release, ahead=True,
+                                    max_turn=math.radians(self.b.cfm_path_turn))
+        elif fstm is not None and fstm.feasible:
             cfm = contour_following(pts, fstm.subgoal, self.b, self.robot, release, ahead=not triggered)
-        elif fstm is None and self.b.cfm_on_path:       # a narrow passage on a clear path: centre in it too
-            cfm = contour_following(pts, gtm.target, self.b, self.robot, release, ahead=not triggered)
         detour = False
         if self.module == Module.WM and triggered and not (fstm is not None and fstm.feasible) \
                 and self._wait is not None and self._wait.retry_due(stamp, self.b):

@@ -159,6 +159,8 @@ class BehaviorConfig(_Section):
     cfm_lookahead: float = Pos
     cfm_release: float = NonNeg
     cfm_wall: float = NonNeg
+    cfm_path_turn: float = Field(ge=0, le=90, allow_inf_nan=False)
+    path_shift: float = NonNeg
     register_range: float = Pos
     hysteresis_cycles: int = Field(ge=1)
     replan_timeout: float = Pos

@@ -90,6 +90,9 @@ behavior:
   safety_margin: 0.10         # m added to the robot radius: the clearance FSTM's path aims for
   min_margin: 0.02            # m added to the robot radius: the least clearance accepted, in passages
                               #   the paper passes (0.6 m for the 0.5 m robot); also the GTM path check
+  path_shift: 0.05            # m; a blocked global path that a shift across it by up to this clears is not
+                              #   blocked, and GTM follows it shifted (ours: the localizer's median error
+                              #   target, issue 12; the plan is in the map frame, the points in the robot's)
   adjust_iterations: 12       # most P_col/P_count bends per FSTM candidate before it is rejected
   cfm_threshold: 0.45         # m from the robot's centre to a lateral obstacle that starts CFM
   cfm_passage: 1.2            # m; CFM centres only between lateral points closer together than this
@@ -98,6 +101,9 @@ behavior:
   cfm_release: 0.10           # m added to cfm_threshold while CFM is active (hysteresis)
   cfm_wall: 1.0               # m one side of a passage must run along it for CFM (a corridor); between
                               #   shorter obstacles (poles, door jambs) FSTM's gap centre steers (0: any)
+  cfm_path_turn: 45.0         # deg; on a clear path CFM centres only in a passage running within this of the way
+                              #   to GTM's target: where the plan turns out of it (a door off a corridor) GTM
+                              #   takes the turn (ours: half a right angle; MRPB office01add_2 drove past its door)
   register_range: 3.0         # m; PRM sends the front obstacles within this distance to the planner
   hysteresis_cycles: 3        # cycles a new module must be wanted before the selector switches
   replan_timeout: 1.0         # s to wait for planner/replan

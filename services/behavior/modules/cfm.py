@@ -31,6 +31,9 @@ from . import kernels
 from .common import clearances, cluster_distance
 
 LATERAL_MIN, LATERAL_MAX = math.pi / 4, 3 * math.pi / 4
+#: m; two readings of the passage (here and ahead) this close in width are one passage: CFM aims between
+#: their targets; otherwise at the narrower one's, where the margin is least (ours: a 5 cm cell's rounding)
+NARROWER = 0.05
 
 
 @dataclass
@@ -44,7 +47,7 @@ class CfmResult:
 
 def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
                       cfg: BehaviorConfig, robot: RobotConfig, release: float = 0.0,
-                      ahead: bool = True) -> CfmResult | None:
+                      ahead: bool = True, max_turn: float | None = None) -> CfmResult | None:
     """The CFM target, or None when the robot is neither in a narrow passage nor ``cfm_lookahead`` short
     of one. ``forward`` is the direction of travel (FSTM's subgoal, or GTM's target), which orients the
     passage. ``release`` (m) widens the threshold while CFM is already active (``cfm_release``), so a
@@ -58,27 +61,36 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     centre line when it enters, instead of converging over the first half metre inside. Only here (the
     narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the mean of the two
     targets. In Fig. 7a this took the mean offset from the middle of what the furniture leaves from
-    0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3)."""
+    0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3).
+
+    ``max_turn`` (rad; the core gives ``cfm_path_turn`` on a clear path): a passage whose direction is
+    farther than this from ``forward`` is not the way: the plan turns out of it (a door off a corridor),
+    and centring along it would carry the robot past the turn."""
     pts = np.ascontiguousarray(points, dtype=np.float64)
-    here = _passage(pts, forward, cfg, robot, release)
+    here = _passage(pts, forward, cfg, robot, release, max_turn)
     f = np.asarray(forward, dtype=np.float64)
     n = float(math.hypot(f[0], f[1]))
     if not ahead or n < 1e-9:
         return here
     q = cfg.cfm_lookahead * f / n
-    there = _passage(pts - q, forward, cfg, robot, release)
+    there = _passage(pts - q, forward, cfg, robot, release, max_turn)
     if there is None:
         return here
     there = CfmResult(left=there.left + q, right=there.right + q, centre=there.centre + q,
                       target=there.centre + q, width=there.width)
     if here is None:
         return there
-    return CfmResult(left=here.left, right=here.right, centre=here.centre,
-                     target=(here.target + there.target) / 2.0, width=min(here.width, there.width))
+    if abs(here.width - there.width) <= NARROWER:
+        target = (here.target + there.target) / 2.0
+    else:
+        target = there.target if there.width < here.width else here.target
+    return CfmResult(left=here.left, right=here.right, centre=here.centre, target=target,
+                     width=min(here.width, there.width))
 
 
 def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
-             cfg: BehaviorConfig, robot: RobotConfig, release: float) -> CfmResult | None:
+             cfg: BehaviorConfig, robot: RobotConfig, release: float,
+             max_turn: float | None = None) -> CfmResult | None:
     """The narrow passage at the origin of ``points`` (float64; P_i, P_j, P_c and P_c moved
     ``cfm_lookahead`` along it), or None. The lateral points are those at a bearing of 45 to 135 deg
     either way and within ``cfm_passage`` (``kernels.lateral_nearest``)."""
@@ -94,8 +106,13 @@ def _passage(points: np.ndarray, forward: tuple[float, float] | np.ndarray,
     if width >= cfg.cfm_passage or width < 2.0 * minimum:
         return None
     tangent = np.array([d[1], -d[0]]) / width
-    if float(np.dot(tangent, forward)) < 0.0:
-        tangent = -tangent
+    along = float(np.dot(tangent, forward))
+    if along < 0.0:
+        tangent, along = -tangent, -along
+    if max_turn is not None:
+        norm = float(math.hypot(forward[0], forward[1]))
+        if norm < 1e-9 or along < math.cos(max_turn) * norm:
+            return None                              # the way turns out of this passage
     link = cluster_distance(cfg, robot)
     if wall_length(points, pi, tangent, cfg.cfm_wall, link) < cfg.cfm_wall \
             and wall_length(points, pj, tangent, cfg.cfm_wall, link) < cfg.cfm_wall:

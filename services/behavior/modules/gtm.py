@@ -6,6 +6,11 @@ when a local-map point lies closer than the minimum clearance (robot radius + ``
 the robot is about to drive: the chord from the robot to the lookahead point, then the path on to
 ``front_trigger`` metres ahead. That is our reading of the paper's "no obstacle is on the robot's path"
 and of the 2 m trigger of FSTM (event E1).
+
+Ours: a blocked path that a shift across it by up to ``path_shift`` clears is not blocked; GTM then aims
+at the shifted target. The plan lives in the map frame, the points in the robot's, and the localizer's
+error (a few centimetres) moves what the robot sees against the plan: in a 0.6 m door with 3 cm to spare
+on each side, 5 cm of pose error made the plan clip a jamb the robot clears (MRPB office01add_2).
 """
 
 from __future__ import annotations
@@ -23,6 +28,9 @@ from .common import EPS, clearances, to_base
 
 #: how far along the path (m) the progress search looks beyond the last projection, and before it
 SEARCH_AHEAD, SEARCH_BACK = 4.0, 0.5
+#: offsets tried each side up to behavior.path_shift (1 cm apart at 0.05 m), and the arc length (m) over
+#: which the path's direction at the robot is taken
+PATH_SHIFT_STEPS, PATH_SHIFT_TANGENT = 5, 0.1
 
 
 class PlanTracker:
@@ -81,6 +89,7 @@ class GtmResult:
     blocked: bool               # a point is closer than the minimum clearance to check_path
     blocked_at: float           # distance from the robot to the nearest blocking point (inf if none)
     distance_left: float        # m along the path from the robot's projection to its end (+ offset)
+    shift: float = 0.0          # m the check path and target were moved across the path to clear (path_shift)
 
 
 class GoalHolder:
@@ -210,8 +219,39 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
     # the nearest point closer than the minimum clearance to the check path (a point already closer than
     # that to the robot only counts if the path brings the robot nearer to it), among
     # those within front_trigger (+ the clearance) of the robot; compiled (kernels.blocked_at)
-    blocked_at = kernels.blocked_at(_c_array(points), check, float(minimum), float(cfg.front_trigger)) \
+    pts = _c_array(points)
+    blocked_at = kernels.blocked_at(pts, check, float(minimum), float(cfg.front_trigger)) \
         if len(points) else math.inf
+    shift = 0.0
+    if blocked_at < math.inf and cfg.path_shift > 0.0:
+        check, shift = _shifted_clear(tracker, s, pose, pts, check, float(minimum), cfg)
+        if shift != 0.0:
+            target, blocked_at = check[1].copy(), math.inf
     return GtmResult(target=target, goal_direction=math.atan2(far_pt[1], far_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
-                     distance_left=tracker.length - s + offset)
+                     distance_left=tracker.length - s + offset, shift=shift)
+
+
+def _shifted_clear(tracker: PlanTracker, s: float, pose: tuple[float, float, float], points: np.ndarray,
+                   check: np.ndarray, minimum: float, cfg: BehaviorConfig) -> tuple[np.ndarray, float]:
+    """The check path moved across the path (its normal at the robot's projection), the robot's own end
+    kept, by the least of ``path_shift`` / ``PATH_SHIFT_STEPS`` steps up to ``path_shift`` either way that
+    clears it, and that offset (m, + to the left); (check, 0.0) when none does. The plan is in the map
+    frame and the points in the robot's: a pose some centimetres off moves a door the path runs through
+    by as much against it, and the path then clips a jamb it clears."""
+    a, b = tracker.point_at(s), tracker.point_at(s + PATH_SHIFT_TANGENT)
+    d = b - a
+    norm = float(math.hypot(d[0], d[1]))
+    if norm < EPS:
+        return check, 0.0
+    c, sn = math.cos(pose[2]), math.sin(pose[2])
+    tx, ty = (c * d[0] + sn * d[1]) / norm, (-sn * d[0] + c * d[1]) / norm     # the tangent, base frame
+    normal = np.array([-ty, tx])
+    for k in range(1, PATH_SHIFT_STEPS + 1):
+        for sign in (1.0, -1.0):
+            o = sign * cfg.path_shift * k / PATH_SHIFT_STEPS
+            moved = check.copy()
+            moved[1:] += o * normal
+            if kernels.blocked_at(points, moved, minimum, float(cfg.front_trigger)) == math.inf:
+                return moved, o
+    return check, 0.0
