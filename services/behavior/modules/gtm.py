@@ -239,6 +239,9 @@ def _shifted_clear(tracker: PlanTracker, s: float, pose: tuple[float, float, flo
     clears it, and that offset (m, + to the left); (check, 0.0) when none does. The plan is in the map
     frame and the points in the robot's: a pose some centimetres off moves a door the path runs through
     by as much against it, and the path then clips a jamb it clears."""
+    # a shift of o moves the path by |o|: a point closer than minimum - path_shift blocks every one
+    if kernels.blocked_at(points, check, minimum - cfg.path_shift, float(cfg.front_trigger)) < math.inf:
+        return check, 0.0
     a, b = tracker.point_at(s), tracker.point_at(s + PATH_SHIFT_TANGENT)
     d = b - a
     norm = float(math.hypot(d[0], d[1]))
