@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.ndimage import distance_transform_edt
 from skimage.graph import MCP_Geometric
 
 from navlib.mapio import load_map_yaml, load_mrpb_tests
@@ -179,11 +180,12 @@ def test_centre_path_compiled_and_uncompiled_agree_and_never_lose_clearance():
     for _ in range(20):
         lethal = rng.random((20, 24)) < 0.15
         xy = rng.uniform(0.3, 1.9, (int(rng.integers(2, 6)), 2))
-        args = (np.ascontiguousarray(xy), lethal, 0.0, 0.0, 0.1, 0.35, 0.1, 10)
+        clearance = distance_transform_edt(~lethal) * 0.1 - 0.05
+        args = (np.ascontiguousarray(xy), lethal, clearance, 0.0, 0.0, 0.1, 0.35, 0.1, 10)
         a, b = search.centre_path(*args), search.centre_path.py_func(*args)
         np.testing.assert_allclose(a, b, atol=1e-12)
         assert np.allclose(a[0], xy[0]) and np.allclose(a[-1], xy[-1])
-        plain = search.centre_path(np.ascontiguousarray(xy), lethal, 0.0, 0.0, 0.1, 0.35, 0.0, 10)
+        plain = search.centre_path(np.ascontiguousarray(xy), lethal, clearance, 0.0, 0.0, 0.1, 0.35, 0.0, 10)
         assert plain.shape == a.shape                    # the same samples, none moved
         for p, q in zip(a, plain):
             assert math.hypot(*(p - q)) <= 0.1 + 1e-12   # at most one cell

@@ -473,8 +473,8 @@ class PlannerCore(GridPlanner):
         if self.cfg.centre_margin <= 0.0 or len(xy) < 2:
             return xy
         ox, oy = float(self.grid.origin[0]), float(self.grid.origin[1])
-        dense = search.centre_path(np.ascontiguousarray(xy, dtype=np.float64), cg.lethal, ox, oy, self.res,
-                                   self.inflation + self.cfg.centre_margin, self.res, CENTRE_STEPS)
+        dense = search.centre_path(np.ascontiguousarray(xy, dtype=np.float64), cg.lethal, cg.clearance, ox, oy,
+                                   self.res, self.inflation + self.cfg.centre_margin, self.res, CENTRE_STEPS)
         return dense[search.simplify(dense, CENTRE_TOLERANCE * self.res)]
 
 

@@ -307,14 +307,18 @@ def _box_clearance(x, y, lethal, ox, oy, res, reach, cap):
 
 
 @njit(cache=True, nogil=True)
-def centre_path(xy, lethal, ox, oy, res, target, shift, steps):
+def centre_path(xy, lethal, clearance, ox, oy, res, target, shift, steps):
     """The polyline ``xy`` (map frame, m) sampled every cell, each inner sample moved across the path by
     up to ``shift`` m (``steps`` offsets each side) to where it is farthest from the lethal cells' squares,
     counted up to ``target``: samples already ``target`` clear stay where they are, and of equally clear
     offsets the smallest wins. The ends stay. A grid path runs through cell centres, and in a passage an
     even number of cells wide no centre is the middle: a 0.6 m door at 0.1 m cells leaves 0.25 m on one
-    side; moved half a cell, 0.30 m on both."""
+    side; moved half a cell, 0.30 m on both. ``clearance`` (the cost grid's: cell centre to the nearest
+    lethal cell's edge) only skips samples that are clear: a point of a cell is within half its diagonal
+    of the centre, so its own clearance is no less than the centre's less that."""
     n = xy.shape[0]
+    n_rows, n_cols = lethal.shape
+    half_diagonal = res * math.sqrt(0.5)
     total = 0
     for k in range(n - 1):
         total += max(int(math.ceil(math.hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1]) / res)), 1)
@@ -331,7 +335,9 @@ def centre_path(xy, lethal, ox, oy, res, target, shift, steps):
             t = i / parts
             px, py = ax + t * dx, ay + t * dy
             out[m, 0], out[m, 1] = px, py
-            if m > 0 and length > 0.0:
+            r, c = int(math.floor((py - oy) / res)), int(math.floor((px - ox) / res))
+            inside = 0 <= r < n_rows and 0 <= c < n_cols
+            if m > 0 and length > 0.0 and not (inside and clearance[r, c] - half_diagonal >= target):
                 here = _box_clearance(px, py, lethal, ox, oy, res, reach, target)
                 if here < target:
                     best, best_o = here, 0.0
@@ -395,5 +401,6 @@ def warm_up() -> None:
     smooth(cells, np.full((4, 4), 1.0), costs, 0.0, 1.02)
     lethal = np.zeros((4, 4), dtype=np.bool_)
     lethal[0, 3] = True
-    path = centre_path(np.array([[0.5, 0.5], [3.5, 0.5], [3.5, 3.5]]), lethal, 0.0, 0.0, 1.0, 1.0, 0.5, 2)
+    path = centre_path(np.array([[0.5, 0.5], [3.5, 0.5], [3.5, 3.5]]), lethal, np.zeros((4, 4)), 0.0, 0.0, 1.0,
+                       1.0, 0.5, 2)
     simplify(path, 0.01)
