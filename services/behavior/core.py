@@ -35,9 +35,6 @@ __all__ = ["BehaviorCore", "Decision", "Replanner", "EVENT_FOR_MODULE", "RECOVER
 #: the progress monitor's recovery, one step per stall (issue 11, item 4); a step the robot has no room or
 #: no means for (backing up without ``robot.min_linear < 0``) is skipped at once
 RECOVERY_STEPS = ("back off", "rotate", "replan", "replan or wait")
-#: m/s of measured speed above which the recovery's turn on the spot waits: a base still rolling would
-#: sweep an arc while it brakes (ours: a Pioneer at 0.78 m/s, braking at 0.3 m/s^2, turned into a wall)
-ROLLING = 0.05
 BACKOFF_MIN = 0.05     # m of clear room behind below which the robot does not back up (two rear-check poses)
 
 
@@ -224,17 +221,11 @@ class BehaviorCore(GoalHolder):
         turn = self.robot.max_angular * self.b.recovery_turn_rate
         if stamp < self._backoff_until and backoff_room(pts, BACKOFF_MIN, self.b, self.robot) < BACKOFF_MIN:
             self._backoff_until = -math.inf            # something behind now: stop backing up
-        rolling = self._start is not None and abs(self._start[0]) > ROLLING
-        if stamp < self._rotate_until and rolling:     # the turn starts from a standstill: brake straight first
-            self._rotate_until = stamp + self.b.recovery_turn_time
-        elif stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot, self._start) == 0.0:
+        if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot, self._start) == 0.0:
             self._rotate_until = -math.inf             # a corner would touch a point either way: stop turning
         if stamp < self._backoff_until:                # recovery: back straight up, out of the wedge
             command = Command(-self._backoff_speed(), 0.0)
             reason = f"recovery: backing up ({self._backoff_until - stamp:.1f} s left); " + reason
-        elif stamp < self._rotate_until and rolling:
-            command = STOP
-            reason = f"recovery: stopping before turning on the spot ({self._start[0]:.2f} m/s); " + reason
         elif stamp < self._rotate_until:               # recovery: turn on the spot to look around
             command = Command(0.0, safe_turn(pts, turn, self.b, self.robot, self._start))
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
