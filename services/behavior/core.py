@@ -142,10 +142,10 @@ class BehaviorCore(GoalHolder):
             fstm = free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
                                        resolution)
         release = self.b.cfm_release if self.module == Module.CFM else 0.0    # CFM's hysteresis
-        # CFM reads the passage ahead too while the global path is clear (the way ahead is the plan's); an
-        # FSTM subgoal round an obstacle would draw it into side passages (BARN train world 181)
-        # FSTM's path (the paper's CFM); on a clear path, the plan's way, while the passage runs where the
-        # plan goes (at a door off a corridor the plan turns out of it, and GTM takes the robot through)
+        # CFM along FSTM's path (the paper's CFM), reading the robot's station only (an FSTM subgoal round an
+        # obstacle would draw it into side passages: BARN train world 181); on a clear path along the plan's
+        # way, reading ahead too, while the passage runs where the plan goes (at a door off a corridor the
+        # plan turns out of it, and GTM takes the robot through)
         if not triggered and self.b.cfm_on_path:
             cfm = contour_following(pts, gtm.target, self.b, self.robot, release, ahead=True,
                                     max_turn=math.radians(self.b.cfm_path_turn))

@@ -59,9 +59,11 @@ def contour_following(points: np.ndarray, forward: tuple[float, float] | np.ndar
     station ``cfm_lookahead`` ahead along ``forward``, as if the robot stood there. Either being narrow
     engages CFM. Only ahead (a narrowing coming up): the target is the centre there, so the robot is on the
     centre line when it enters, instead of converging over the first half metre inside. Only here (the
-    narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the mean of the two
-    targets. In Fig. 7a this took the mean offset from the middle of what the furniture leaves from
-    0.072 to 0.039 m (10 seeds, `realistic`; docs/behavior.md, section 3).
+    narrowing ends ahead): the robot's own P_c, so it stays centred to the end. Both: the narrower
+    reading's target, where the margin is least, or the mean of the two when their widths are within
+    ``NARROWER``. In Fig. 7a reading ahead took the mean offset from the middle of what the furniture
+    leaves from 0.072 to 0.039 m (10 seeds, `realistic`), aiming at the narrower to 0.032 m
+    (docs/behavior.md, section 3).
 
     ``max_turn`` (rad; the core gives ``cfm_path_turn`` on a clear path): a passage whose direction is
     farther than this from ``forward`` is not the way: the plan turns out of it (a door off a corridor),
