@@ -283,27 +283,42 @@ def _allowed(cells, clearance, costs, prefix, i, j, min_clearance, slack):
 
 
 @njit(cache=True, nogil=True)
-def _box_clearance(x, y, lethal, ox, oy, res, reach, cap):
-    """Distance (m) from the point (x, y) to the nearest lethal cell's square, looked for within ``reach``
-    cells of the point's own cell, capped at ``cap`` (also what no lethal cell within reach gives)."""
+def _lethal_near(x, y, lethal, ox, oy, res, reach, centres):
+    """The centres of the lethal cells within ``reach`` cells of the point (x, y)'s own cell, written into
+    ``centres`` (at least (2 reach + 1)^2 x 2); returns how many."""
     n_rows, n_cols = lethal.shape
     c0 = int(math.floor((x - ox) / res))
     r0 = int(math.floor((y - oy) / res))
-    best = cap * cap
-    half = 0.5 * res
+    k = 0
     for r in range(max(r0 - reach, 0), min(r0 + reach + 1, n_rows)):
-        cy = oy + (r + 0.5) * res
-        dy = max(abs(y - cy) - half, 0.0)
-        if dy * dy >= best:
-            continue
         for c in range(max(c0 - reach, 0), min(c0 + reach + 1, n_cols)):
             if lethal[r, c]:
-                cx = ox + (c + 0.5) * res
-                dx = max(abs(x - cx) - half, 0.0)
-                d2 = dx * dx + dy * dy
-                if d2 < best:
-                    best = d2
+                centres[k, 0], centres[k, 1] = ox + (c + 0.5) * res, oy + (r + 0.5) * res
+                k += 1
+    return k
+
+
+@njit(cache=True, nogil=True)
+def _squares_clearance(x, y, centres, count, res, cap):
+    """Distance (m) from (x, y) to the nearest of the first ``count`` cell squares (side ``res``) centred
+    at ``centres``, capped at ``cap``."""
+    best = cap * cap
+    half = 0.5 * res
+    for i in range(count):
+        dx = max(abs(x - centres[i, 0]) - half, 0.0)
+        dy = max(abs(y - centres[i, 1]) - half, 0.0)
+        d2 = dx * dx + dy * dy
+        if d2 < best:
+            best = d2
     return math.sqrt(best)
+
+
+@njit(cache=True, nogil=True)
+def _box_clearance(x, y, lethal, ox, oy, res, reach, cap):
+    """Distance (m) from the point (x, y) to the nearest lethal cell's square, looked for within ``reach``
+    cells of the point's own cell, capped at ``cap`` (also what no lethal cell within reach gives)."""
+    centres = np.empty(((2 * reach + 1) ** 2, 2))
+    return _squares_clearance(x, y, centres, _lethal_near(x, y, lethal, ox, oy, res, reach, centres), res, cap)
 
 
 @njit(cache=True, nogil=True)
@@ -315,7 +330,8 @@ def centre_path(xy, lethal, clearance, ox, oy, res, target, shift, steps):
     even number of cells wide no centre is the middle: a 0.6 m door at 0.1 m cells leaves 0.25 m on one
     side; moved half a cell, 0.30 m on both. ``clearance`` (the cost grid's: cell centre to the nearest
     lethal cell's edge) only skips samples that are clear: a point of a cell is within half its diagonal
-    of the centre, so its own clearance is no less than the centre's less that."""
+    of the centre, so its own clearance is no less than the centre's less that. The lethal cells a sample
+    and its offsets can be within ``target`` of are gathered once per sample."""
     n = xy.shape[0]
     n_rows, n_cols = lethal.shape
     half_diagonal = res * math.sqrt(0.5)
@@ -323,7 +339,10 @@ def centre_path(xy, lethal, clearance, ox, oy, res, target, shift, steps):
     for k in range(n - 1):
         total += max(int(math.ceil(math.hypot(xy[k + 1, 0] - xy[k, 0], xy[k + 1, 1] - xy[k, 1]) / res)), 1)
     out = np.empty((total + 1, 2))
-    reach = int(math.ceil((target + shift) / res)) + 1
+    # every square within target of an offset point (at most shift from the sample) lies this many cells
+    # from the sample's own cell, rounding included
+    reach = int(math.ceil((target + shift) / res)) + 2
+    centres = np.empty(((2 * reach + 1) ** 2, 2))
     m = 0
     for k in range(n - 1):
         ax, ay = xy[k, 0], xy[k, 1]
@@ -335,19 +354,20 @@ def centre_path(xy, lethal, clearance, ox, oy, res, target, shift, steps):
             t = i / parts
             px, py = ax + t * dx, ay + t * dy
             out[m, 0], out[m, 1] = px, py
-            r, c = int(math.floor((py - oy) / res)), int(math.floor((px - ox) / res))
-            inside = 0 <= r < n_rows and 0 <= c < n_cols
-            if m > 0 and length > 0.0 and not (inside and clearance[r, c] - half_diagonal >= target):
-                here = _box_clearance(px, py, lethal, ox, oy, res, reach, target)
+            row, col = int(math.floor((py - oy) / res)), int(math.floor((px - ox) / res))
+            inside = 0 <= row < n_rows and 0 <= col < n_cols
+            if m > 0 and length > 0.0 and not (inside and clearance[row, col] - half_diagonal >= target):
+                count = _lethal_near(px, py, lethal, ox, oy, res, reach, centres)
+                here = _squares_clearance(px, py, centres, count, res, target)
                 if here < target:
                     best, best_o = here, 0.0
                     for j in range(1, steps + 1):
                         o = shift * j / steps
                         for sgn in (1.0, -1.0):
-                            c = _box_clearance(px + sgn * o * nx, py + sgn * o * ny, lethal, ox, oy, res,
-                                               reach, target)
-                            if c > best + 1e-9:
-                                best, best_o = c, sgn * o
+                            cl = _squares_clearance(px + sgn * o * nx, py + sgn * o * ny, centres, count, res,
+                                                    target)
+                            if cl > best + 1e-9:
+                                best, best_o = cl, sgn * o
                     out[m, 0], out[m, 1] = px + best_o * nx, py + best_o * ny
             m += 1
     out[m, 0], out[m, 1] = xy[n - 1, 0], xy[n - 1, 1]
