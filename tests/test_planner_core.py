@@ -9,11 +9,11 @@ import pytest
 
 from zenav.testing import MRPB_DATA
 from scipy.ndimage import distance_transform_edt
-from scipy.spatial import cKDTree
 
 from services.planner.core import PlannerCore
 from services.runtime import load_config
 from navlib.mapio import load_map_yaml, load_mrpb_tests
+from navlib.distance import distance_to_boxes
 from navlib.maps import OCCUPIED, UNKNOWN, OccupancyGrid
 from navlib.scenario import Scenario
 
@@ -298,29 +298,12 @@ def test_default_scenario_plans_around_its_obstacles():
 
 # --- centring ----------------------------------------------------------------------------------------------
 def box_clearance(grid: OccupancyGrid, xy: np.ndarray, step: float = 0.01) -> float:
-    """Least distance from the polyline ``xy`` (sampled every ``step``) to an occupied cell's square,
-    brute force over every occupied cell (independent of the planner's kernels)."""
-    rows, cols = np.nonzero(grid.data == OCCUPIED)
-    res = grid.resolution
-    centres = np.column_stack((grid.origin[0] + (cols + 0.5) * res, grid.origin[1] + (rows + 0.5) * res))
+    """Least distance from the polyline ``xy`` (sampled every ``step``) to an occupied cell's square: the
+    grid's occupied cells as boxes (``OccupancyGrid.occupied_boxes``) and ``navlib.distance``, independent
+    of the planner's kernels."""
     pts = np.vstack([np.linspace(a, b, max(2, int(math.ceil(np.hypot(*(b - a)) / step)) + 1))
                      for a, b in zip(xy[:-1], xy[1:])])
-    # the nearest square's centre is within half a diagonal of the nearest centre's distance: the 32
-    # nearest centres hold it unless the 32nd is that close too (then all within that reach are used)
-    tree = cKDTree(centres)
-    k = min(32, len(centres))
-    dist, idx = tree.query(pts, k=k)
-    dist, idx = dist.reshape(len(pts), k), idx.reshape(len(pts), k)
-
-    def squares(p, c):
-        return np.hypot(np.maximum(np.abs(p[..., 0] - c[..., 0]) - res / 2, 0.0),
-                        np.maximum(np.abs(p[..., 1] - c[..., 1]) - res / 2, 0.0))
-
-    best = float(squares(pts[:, None, :], centres[idx]).min())
-    reach = dist[:, 0] + res * math.sqrt(0.5) + 1e-9
-    for i in np.nonzero((dist[:, -1] <= reach) & (k < len(centres)))[0]:
-        best = min(best, float(squares(pts[i], centres[tree.query_ball_point(pts[i], reach[i])]).min()))
-    return best
+    return float(distance_to_boxes(pts, grid.occupied_boxes()).min())
 
 
 def even_door(cells: int, resolution: float = 0.1) -> OccupancyGrid:
