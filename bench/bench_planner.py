@@ -66,23 +66,29 @@ def pct(values, q) -> float:
 
 
 def bench_plans(repeats: int) -> None:
-    """Old (bench/planner_baseline.py, the planner at 03157e7) and new planner on the same tests, one run."""
+    """Old (bench/planner_baseline.py, the planner at 03157e7) and new planner on the same tests, one run;
+    and the new one with its path centring off (``planner.centre_margin: 0``), which shows what centring
+    costs in time and changes in length and clearance."""
     cfg = load_config()
     print(f"== plan time on MRPB maps, old (MCP Dijkstra) vs new (numba A*), {repeats} repeats per test; "
           f"robot radius {cfg.robot.radius} m")
     print(f"{'map':32s}{'test':>5s}{'len old':>9s}{'len new':>9s}{'clr old':>9s}{'clr new':>9s}"
           f"{'p50 old':>9s}{'p50 new':>9s}{'max old':>9s}{'max new':>9s}")
-    times = {"old": [], "new": []}
-    replans = {"old": [], "new": []}
-    builds = {"old": [], "new": []}
+    labels = ("old", "new", "new, centring off")
+    times = {label: [] for label in labels}
+    replans = {label: [] for label in labels}
+    builds = {label: [] for label in labels}
     worst_ratio = 0.0
+    centring = []          # (centred / uncentred length, centred clearance - uncentred clearance)
+    flat = cfg.planner.model_copy(update={"centre_margin": 0.0})
     for yaml_path in sorted(MRPB.glob("*/map.yaml")):
         name = yaml_path.parent.name
         grid = load_map_yaml(yaml_path)
         cores = {}
-        for label, cls in (("old", BaselinePlannerCore), ("new", PlannerCore)):
+        for label, cls, planner_cfg in (("old", BaselinePlannerCore, cfg.planner), ("new", PlannerCore, cfg.planner),
+                                        ("new, centring off", PlannerCore, flat)):
             t0 = time.perf_counter()
-            cores[label] = cls(grid, cfg.planner, cfg.robot)
+            cores[label] = cls(grid, planner_cfg, cfg.robot)
             builds[label].append(time.perf_counter() - t0)
         for k, ((sx, sy, _), (gx, gy, gyaw)) in enumerate(load_mrpb_tests(yaml_path.parent), 1):
             row = {}
@@ -98,18 +104,23 @@ def bench_plans(repeats: int) -> None:
                     core.register_obstacles(wall_across(first.poses, 2.0), t)
                     replans[label].append(core.plan((sx, sy), (gx, gy), t, gyaw).plan_time)
                     core.clear_replan_layer()
-            (fo, to, co), (fn, tn, cn) = row["old"], row["new"]
+            (fo, to, co), (fn, tn, cn), (ff, _, cf) = row["old"], row["new"], row["new, centring off"]
             if fo.ok and fn.ok:
                 worst_ratio = max(worst_ratio, fn.length / fo.length)
+            if fn.ok and ff.ok:
+                centring.append((fn.length / ff.length, cn - cf))
             print(f"{name:32s}{k:5d}{fo.length:9.2f}{fn.length:9.2f}{co:9.3f}{cn:9.3f}"
                   f"{statistics.median(to) * 1e3:9.2f}{statistics.median(tn) * 1e3:9.2f}"
                   f"{max(to) * 1e3:9.2f}{max(tn) * 1e3:9.2f}")
-    print(f"{'ms':28s}{'p50':>8s}{'p95':>8s}{'max':>8s}")
+    print(f"{'ms':46s}{'p50':>8s}{'p95':>8s}{'max':>8s}")
     for what, d in (("plan", times), ("plan with a new PRM wall", replans), ("core build per map", builds)):
-        for label in ("old", "new"):
+        for label in labels:
             v = d[label]
-            print(f"{what + ' ' + label:28s}{pct(v, 50):8.2f}{pct(v, 95):8.2f}{max(v) * 1e3:8.2f}   (n={len(v)})")
+            print(f"{what + ' ' + label:46s}{pct(v, 50):8.2f}{pct(v, 95):8.2f}{max(v) * 1e3:8.2f}   (n={len(v)})")
     print(f"worst new/old path length: {worst_ratio:.4f}")
+    ratio, gain = np.array(centring).T
+    print(f"centring: length x{ratio.mean():.4f} mean, x{ratio.max():.4f} worst; clearance change "
+          f"{gain.min():+.3f} .. {gain.max():+.3f} m (cell-centre clearance along the path, {len(ratio)} tests)")
 
 
 def bench_round_trip(queries: int) -> None:
