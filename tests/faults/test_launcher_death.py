@@ -64,32 +64,58 @@ def descendants(pid: int) -> list[int]:
     return out
 
 
+#: A 60 m hall, the goal at its far end: at 0.05 m/s the run takes 20 simulated minutes, minutes of wall
+#: time in lockstep on any machine, so the launcher is still running when the test stops it (the default
+#: scenario ends after 90 simulated s, a few wall seconds on a fast machine).
+HALL = """name: long_hall
+world: {bounds: [0, 0, 61, 4]}
+robot: {start: [0.5, 2.0, 0.0]}
+goal: {pose: [60.5, 2.0, 0.0], tolerance: 0.3}
+time_limit: 3600
+"""
+
+
 @pytest.mark.parametrize("how,jobs", [(signal.SIGTERM, 1), (signal.SIGKILL, 1), (signal.SIGTERM, 2),
                                       (signal.SIGKILL, 2)], ids=["sigterm", "sigkill", "sigterm-jobs2", "sigkill-jobs2"])
 def test_bench_killed_leaves_no_service_running(tmp_path, how, jobs):
-    cmd = [sys.executable, "-m", "zenav.cli", "bench", "default", "--no-pictures", "--out", str(tmp_path),
-           "--set", "robot.max_linear=0.05"]                  # a slow robot: the run outlasts the test
+    scenario = tmp_path / "long_hall.yaml"
+    scenario.write_text(HALL)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "zenav.cli", "bench", str(scenario), "--no-pictures", "--out", str(out),
+           "--set", "robot.max_linear=0.05"]
     if jobs > 1:                                              # two runs at once, each in a worker process
         cmd += ["--seeds", "2", "--jobs", str(jobs)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     n = jobs * (len(SERVICES) + 1) + (jobs if jobs > 1 else 0)     # + the worker processes
     who: dict[int, str] = {}
+    logs = out / "logs"
+
+    def up() -> bool:
+        """Every process seen so far noted; true once each service has declared itself alive (wired and
+        spinning: past imports and loading the numba kernels)."""
+        if proc.poll() is not None:
+            raise AssertionError(f"zenav bench ended (exit {proc.returncode}) before its services were up:\n"
+                                 f"{proc.stderr.read()[-2000:]}")
+        for k in descendants(proc.pid):
+            if k not in who and "resource_tracker" not in cmdline(k):
+                who[k] = started(k)
+        alive_logs = sum("alive: wiring complete" in p.read_text(errors="replace") for p in logs.rglob("*.log"))
+        return alive_logs == jobs * len(SERVICES)
+
     try:
-        kids = wait_until(lambda: (k := [p for p in descendants(proc.pid) if "resource_tracker" not in cmdline(p)])
-                          and len(k) >= n and k, 90, f"the routers and services of {jobs} run(s)")
-        who.update({k: started(k) for k in kids})
-        logs = tmp_path / "logs"
-        # Up means wired and spinning (past imports and the first compile of numba kernels, which on a
-        # fresh clone takes longer than the exit bound below): each has declared itself alive.
-        wait_until(lambda: sum("alive: wiring complete" in p.read_text(errors="replace") for p in logs.rglob("*.log"))
-                   == jobs * len(SERVICES), 120, "the services alive")
+        wait_until(up, 180, f"the services of {jobs} run(s) alive")
+        kids = [k for k in descendants(proc.pid) if "resource_tracker" not in cmdline(k)]
+        who.update({k: started(k) for k in kids if k not in who})
+        assert len(kids) >= n, f"{len(kids)} processes under the launcher, expected its {n}: {kids}"
         proc.send_signal(how)
         proc.wait(10)
-        left = lambda: [k for k in kids if alive(k) and started(k) == who[k]]   # noqa: E731
+        left = lambda: [k for k in who if alive(k) and started(k) == who[k]]   # noqa: E731
         wait_until(lambda: not left(), 10.0, f"every service to exit ({left()} left)")
     finally:
         if proc.poll() is None:
             proc.kill()
+        proc.stderr.close()
         for k, t in who.items():
             if alive(k) and started(k) == t:        # still that process, not a new one with its pid
                 os.kill(k, signal.SIGKILL)
