@@ -75,8 +75,10 @@ time_limit: 3600
 """
 
 
-@pytest.mark.parametrize("how,jobs", [(signal.SIGTERM, 1), (signal.SIGKILL, 1), (signal.SIGTERM, 2),
-                                      (signal.SIGKILL, 2)], ids=["sigterm", "sigkill", "sigterm-jobs2", "sigkill-jobs2"])
+@pytest.mark.parametrize("how,jobs", [pytest.param(signal.SIGTERM, 1, id="sigterm"),
+                                      pytest.param(signal.SIGKILL, 1, id="sigkill", marks=pytest.mark.slow),
+                                      pytest.param(signal.SIGTERM, 2, id="sigterm-jobs2"),
+                                      pytest.param(signal.SIGKILL, 2, id="sigkill-jobs2")])
 def test_bench_killed_leaves_no_service_running(tmp_path, how, jobs):
     scenario = tmp_path / "long_hall.yaml"
     scenario.write_text(HALL)

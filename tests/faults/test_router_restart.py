@@ -1,7 +1,8 @@
 """Faults: the router killed mid-run in every scenario of the paper suite and in one case of each data
 suite (a BARN world; an MRPB test, pose from the localizer) (lockstep, realistic): the launcher's
 supervisor restarts it on the same port, the services and the launcher reconnect, and the run ends at
-its goal with no contact."""
+its goal with no contact. `make test` runs the crowd (people walking while the router is away) and the
+MRPB test (the localizer's stream broken too); the other four are `slow` (`make test-slow`)."""
 
 import signal
 
@@ -13,10 +14,12 @@ from zenav.testing import SHARED_DATA, free_port
 
 pytestmark = pytest.mark.integration
 
-PAPER_SUITE = ("paper_a_corridor", "paper_b_utrap", "paper_c_crowd", "paper_d_dynamic")
+SLOW = pytest.mark.slow
+PAPER_SUITE = (pytest.param("paper_a_corridor", marks=SLOW), pytest.param("paper_b_utrap", marks=SLOW), "paper_c_crowd",
+               pytest.param("paper_d_dynamic", marks=SLOW))
 NEEDS_DATA = pytest.mark.skipif(not (SHARED_DATA / "barn").is_dir() or not (SHARED_DATA / "mrpb").is_dir(),
                                 reason=f"BARN/MRPB data not at {SHARED_DATA}")
-DATA_CASES = (pytest.param("barn_train_5", marks=NEEDS_DATA), pytest.param("mrpb_office01add_1", marks=NEEDS_DATA))
+DATA_CASES = (pytest.param("barn_train_5", marks=(NEEDS_DATA, SLOW)), pytest.param("mrpb_office01add_1", marks=NEEDS_DATA))
 
 
 def load_case(name, folder):
@@ -31,7 +34,7 @@ def load_case(name, folder):
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("name", PAPER_SUITE + DATA_CASES)
+@pytest.mark.parametrize("name", (*PAPER_SUITE, *DATA_CASES))
 def test_navigation_resumes_after_the_router_is_killed(name, tmp_path):
     scen = load_case(name, tmp_path / "scenario")
     killed = {"at": None, "pid": None}
