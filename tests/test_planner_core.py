@@ -351,8 +351,9 @@ def test_centring_never_brings_a_path_closer_to_a_wall_and_moves_it_at_most_a_ce
             assert box_clearance(grid, b.poses[:, :2], 0.02) >= box_clearance(grid, a.poses[:, :2], 0.02) - 1e-3
             seg_a, seg_b = a.poses[:-1, :2], a.poses[1:, :2]
             d = seg_b - seg_a
-            for p in b.poses[:, :2]:
-                t = np.clip(((p - seg_a) * d).sum(1) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
-                assert np.hypot(*(seg_a + t[:, None] * d - p).T).min() <= grid.resolution * 1.01
+            p = b.poses[:, None, :2]                   # every centred vertex against every grid segment
+            t = np.clip(((p - seg_a) * d).sum(2) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+            gap = np.hypot(*np.moveaxis(seg_a + t[..., None] * d - p, 2, 0)).min(axis=1)
+            assert gap.max() <= grid.resolution * 1.01, gap.max()
             checked += 1
     assert checked >= 20
