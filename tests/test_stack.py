@@ -1,6 +1,7 @@
 """Integration: real service processes over an in-process router on 127.0.0.1 (multicast off)."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -99,8 +100,11 @@ def test_garbage_on_every_key_leaves_every_service_alive(router, probe, tmp_path
                 probe.put(suffix, g)
             if typ is not Goal:
                 probe.put(suffix, Goal(pose=Pose(x=1.0), id="wrong-type").encode())  # valid msgpack, wrong type
-        for g in garbage:  # and the queryable gets garbage requests
-            list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=g, timeout=2.0))
+        for g in garbage:  # and the queryable gets garbage requests: each is answered with an error that
+            # ends the query before its timeout
+            t0 = time.monotonic()
+            replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=g, timeout=5.0))
+            assert len(replies) == 1 and replies[0].err is not None and time.monotonic() - t0 < 4.0, g
         # Everyone still up, and still doing their job: scans flow, a real goal gets a real plan.
         before = len(probe.got(keys.SCAN))
         wait_until(lambda: len(probe.got(keys.SCAN)) > before + 3, 10, "scans after the garbage")
