@@ -173,6 +173,7 @@ class LocalizerStatus(Message):
     beams_used: Annotated[int, Field(ge=0)] = 0
     beams_skipped: Annotated[int, Field(ge=0)] = 0
     updated: bool = False              # the filter ran on this scan (else odometry carried the pose)
+    learned_cells: Annotated[int, Field(ge=0)] = 0   # the map's unknown cells taken as obstacles so far
     message: str = ""
 
 

@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from navlib.maps import OCCUPIED, OccupancyGrid
+from navlib.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from navlib.scenario import MovingObstacle, Scenario
 from schemas import LocalizerState
 from services.localizer import kernels
-from services.localizer.core import (GLOBAL, LOST, TRACKING, Localizer, LocalizerError, kld_limit,
+from services.localizer.core import (GLOBAL, LOST, TRACKING, LikelihoodField, Localizer, LocalizerError, kld_limit,
                                      low_variance_indices, odometry_increment, sample_motion_odometry)
 from services.runtime.config import load_config
 from zenav.locsim import REALISTIC_DRIFT, Scanner, drift_odometry, make_drive, pose_error, spin
@@ -60,6 +62,24 @@ def test_compiled_endpoint_lookup_equals_its_python_body():
 
 
 # --- pieces of the filter ------------------------------------------------------------------------------------
+def test_compiled_scan_count_equals_its_python_body():
+    rng = np.random.default_rng(1)
+    open_ = (rng.random((40, 50)) < 0.5).astype(np.uint8)
+    ex, ey = rng.uniform(-0.5, 3.0, 80), rng.uniform(-0.5, 2.5, 80)
+    got = []
+    for fn in (kernels.count_scan, kernels.count_scan.py_func):
+        z = [np.zeros((40, 50), np.int32) for _ in range(4)]
+        touched = np.zeros(80, np.int64)
+        n = 0
+        for scan_id in (1, 2):                     # the second scan repeats the first: every cell counts again
+            n += fn(1.2, 0.9, ex, ey, 0.0, 0.0, 0.05, open_, scan_id, *z, touched[n:])
+        got.append((n, touched[:n].copy(), *z))
+    fast, slow = got
+    assert fast[0] == slow[0] and all(np.array_equal(a, b) for a, b in zip(fast[1:], slow[1:]))
+    hits, misses = fast[4], fast[5]
+    assert hits.max() == misses.max() == 2 and np.all(hits[open_ == 0] == 0) and np.all(misses[open_ == 0] == 0)
+
+
 def test_motion_model_spreads_with_distance_and_keeps_the_mean():
     rng = np.random.default_rng(1)
     start = np.zeros((20000, 3))
@@ -278,6 +298,146 @@ def test_lost_ends_only_after_the_estimate_has_been_good_for_lost_clear_time():
     assert clear >= 2 and states[:10] == [TRACKING] * 10
     assert states[10:last_bad + clear + 1] == [LOST] * (last_bad + clear - 9)       # no flap back in between
     assert states[last_bad + clear + 1:] == [TRACKING] * (len(spreads) - last_bad - clear - 1)
+
+
+# --- the map's unknown cells, learned ------------------------------------------------------------------------
+def grid_with_unknown(seed: int) -> OccupancyGrid:
+    """A random map: scattered obstacles and strips of unknown cells."""
+    rng = np.random.default_rng(seed)
+    h, w = (int(v) for v in rng.integers(20, 90, 2))
+    data = np.full((h, w), FREE, np.int8)
+    data[rng.random((h, w)) < 0.03] = OCCUPIED
+    for _ in range(4):
+        r, c = int(rng.integers(0, h)), int(rng.integers(0, w))
+        data[r, c:c + int(rng.integers(3, 30))] = UNKNOWN
+        data[r:r + int(rng.integers(3, 30)), c] = UNKNOWN
+    return OccupancyGrid(data, 0.05, source="random")
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), max_dist=st.sampled_from([0.1, 0.5, 2.0]), batches=st.integers(1, 5))
+def test_learned_obstacles_change_the_field_as_the_field_of_a_map_holding_them_would(seed, max_dist, batches):
+    """The field is updated in a window around the learned cells: it must equal, everywhere, the field
+    built from scratch on a map in which those cells are obstacles."""
+    grid = grid_with_unknown(seed)
+    field = LikelihoodField(grid, max_dist)
+    rng = np.random.default_rng(seed)
+    unknown = np.argwhere(grid.data == UNKNOWN)
+    data = grid.data.copy()
+    for _ in range(batches):
+        pick = unknown[rng.choice(len(unknown), size=min(len(unknown), int(rng.integers(1, 8))), replace=False)]
+        field._add_obstacles(pick[:, 0], pick[:, 1])
+        data[pick[:, 0], pick[:, 1]] = OCCUPIED
+    ref = LikelihoodField(OccupancyGrid(data, grid.resolution, grid.origin), max_dist)
+    np.testing.assert_allclose(field.field, ref.field, atol=1e-12)
+    assert np.array_equal(field.unknown, ref.unknown)
+
+
+def unknown_wall() -> OccupancyGrid:
+    """A 4 x 3 m room whose wall at x = 3.0 .. 3.1 m the map marks unknown."""
+    data = np.full((60, 80), FREE, np.int8)
+    data[0, :] = data[-1, :] = data[:, 0] = data[:, -1] = OCCUPIED
+    data[5:55, 60:62] = UNKNOWN
+    return OccupancyGrid(data, 0.05, source="room")
+
+
+def wall_points(x: float, ys) -> np.ndarray:
+    return np.column_stack([np.full(len(ys), x), ys])
+
+
+def test_an_unknown_cell_becomes_an_obstacle_once_learn_hits_scans_ended_in_it():
+    hits = CFG.localizer.learn_hits
+    field = LikelihoodField(unknown_wall(), CFG.localizer.likelihood_max_dist)
+    pose = (1.0, 1.5, 0.0)
+    ys = np.linspace(-0.975, 0.975, 40)             # returns on the wall's face, x = 3.0 m in the map
+    before = field.field.copy()
+    for _ in range(hits - 1):
+        assert field.learn(pose, wall_points(2.0, ys), (0.0, 0.0), hits) == 0
+    assert np.array_equal(field.field, before) and field.learned == 0
+    learned = field.learn(pose, wall_points(2.0, ys), (0.0, 0.0), hits)
+    rows, cols = np.nonzero(field.occupied & (unknown_wall().data == UNKNOWN))
+    assert learned == field.learned == len(rows) > 0
+    assert set(cols) == {60}                        # the face's cells, not the wall's far column
+    assert set(rows) == set(range(10, 50))          # y = 0.5 .. 2.5 m
+    assert np.all(field.field[rows, cols] == 0.0)
+    assert field.field[30, 50] == pytest.approx(0.475, abs=1e-9)    # 10 cells: 0.5 m centre to centre, 0.475 to the edge
+    assert field.unknown[30, 60] == 0 and field.unknown[30, 61] == 1   # the far column stays unknown
+
+
+def test_a_cell_the_beams_cross_as_often_as_they_end_in_is_not_learned():
+    """A return from behind the unknown wall (say the wall has a door there) crosses its cells: they are
+    seen free. Returns that end in them later, in as many scans as they were crossed, do not make them
+    obstacles; one more does."""
+    hits = CFG.localizer.learn_hits
+    field = LikelihoodField(unknown_wall(), CFG.localizer.likelihood_max_dist)
+    pose = (1.0, 1.525, 0.0)                        # row 30's centre line: the beam straight ahead stays in it
+    for _ in range(hits):
+        field.learn(pose, np.array([[2.8, 0.0]]), (0.0, 0.0), hits)   # through x = 3.0 .. 3.1, to x = 3.8
+    assert field.misses[30, 60] == field.misses[30, 61] == hits and field.hits.sum() == 0
+    for _ in range(hits):
+        assert field.learn(pose, np.array([[2.0, 0.0]]), (0.0, 0.0), hits) == 0
+    assert field.learn(pose, np.array([[2.0, 0.0]]), (0.0, 0.0), hits) == 1
+    assert field.occupied[30, 60] and field.hits[30, 60] == hits + 1
+
+
+def test_the_localizer_learns_only_while_tracking_on_a_tight_cloud():
+    cfg = CFG.localizer
+    sc = Scenario.model_validate({"name": "box", "world": {"bounds": [0, 0, 4, 3]},
+                                  "robot": {"start": [1.0, 1.5, 0.0]}, "goal": {"pose": [2, 1.5, 0]},
+                                  "laser": {"profile": "urg04lx", "noise": 0.01}})
+    full = sc.planner_grid(0.05)
+    data = full.data.copy()
+    far = data[:, int((3.8 - full.origin[0]) / 0.05):]
+    far[far == OCCUPIED] = UNKNOWN                           # the world's wall at x = 4 m, unknown to the map
+    grid = OccupancyGrid(data, 0.05, full.origin, source="box")
+    scanner = Scanner(sc, CFG, seed=3)
+    try:
+        ranges, lp = scanner.scan((1.0, 1.5, 0.0)), scanner.laser
+        # the cloud after one update on this scan is a few cm and about a degree wide
+        for update, learns in (({}, True), ({"learn_unknown": False}, False), ({"learn_std_xy": 0.002}, False),
+                               ({"learn_std_yaw": 0.002}, False), ({"global_particles": 2000}, False)):
+            loc = Localizer(grid, cfg.model_copy(update=update), seed=3)
+            if "global_particles" in update:
+                loc.set_global()
+            else:
+                loc.set_pose((1.0, 1.5, 0.0), 0.02, 0.01)
+            est = loc.update(0.0, (0.0, 0.0, 0.0), ranges, scanner.angles, lp.range_min, lp.range_max)
+            assert est.updated and (loc.field.hits.sum() > 0) == learns, (update, est.status)
+    finally:
+        scanner.close()
+
+
+HALL = {"name": "hall", "world": {"bounds": [0, 0, 18, 3.5], "boxes": [
+            {"at": [2.0 + 1.7 * i, 0.3 if i % 2 else 3.2], "size": [0.6, 0.6]} for i in range(9)]},
+        "robot": {"start": [1.0, 1.75, 0.0]}, "goal": {"pose": [16.5, 1.75, 0.0]},
+        "laser": {"profile": "urg04lx", "noise": 0.01}}
+
+
+def test_a_hall_the_map_leaves_unknown_is_driven_on_what_the_localizer_learns_of_it():
+    """Beyond x = 4 m the map marks every obstacle of an 18 m hall unknown (MRPB's partially-unknown maps
+    do this to walls). Without learning, the few beams on the known walls behind pull the estimate metres
+    off; learning what the laser keeps hitting, the localizer follows the hall with the error of odometry
+    over the distance driven (no loop closes here)."""
+    sc = Scenario.model_validate(HALL)
+    full = sc.planner_grid(CFG.localizer.map_resolution)
+    data = full.data.copy()
+    far = data[:, int((4.0 - full.origin[0]) / full.resolution):]
+    far[far == OCCUPIED] = UNKNOWN
+    grid = OccupancyGrid(data, full.resolution, full.origin, source="hall")
+    drive = make_drive(sc, CFG, drift=REALISTIC_DRIFT, seed=0)
+    result = {}
+    for learn in (False, True):
+        scanner = Scanner(sc, CFG, seed=0)
+        try:
+            loc = Localizer(grid, CFG.localizer.model_copy(update={"learn_unknown": learn}), seed=0)
+            loc.set_pose(tuple(drive.truth[0]), 0.05, 0.02)
+            result[learn] = run_drive(loc, scanner, drive.truth, drive.odom)
+        finally:
+            scanner.close()
+    off, on = result[False][0], result[True][0]
+    assert np.percentile(off[:, 0], 99) > 1.0
+    assert np.percentile(on[:, 0], 99) <= 0.35 and np.percentile(on[:, 1], 99) <= math.radians(3.0)
+    assert result[True][1][-1].learned > 100 and result[False][1][-1].learned == 0
 
 
 # --- bad input ------------------------------------------------------------------------------------------------

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import binary_dilation, distance_transform_edt
 
+from navlib.beams import scan_points
 from navlib.geometry import compose, relative, wrap
 from navlib.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from services.runtime.config import LocalizerConfig
@@ -100,28 +101,102 @@ def sample_motion_odometry(poses: np.ndarray, increment: tuple[float, float, flo
 # --- 2. weigh --------------------------------------------------------------------------------------------
 class LikelihoodField:
     """Distance from every cell centre to the nearest occupied cell's edge (m, capped at ``max_dist``),
-    and the free cells global localization draws from. Unknown cells are not obstacles (as in AMCL)."""
+    and the free cells global localization draws from. Unknown cells are not obstacles (as in AMCL) until
+    :meth:`learn` has seen the laser hit them often enough."""
 
     def __init__(self, grid: OccupancyGrid, max_dist: float):
-        occupied = grid.data == OCCUPIED
         self.grid = grid
         self.max_dist = float(max_dist)
-        res = grid.resolution
-        if occupied.any():
-            # centre-to-centre distance minus half a cell: the distance to the obstacle's edge, where a
-            # beam ends (the simulator builds walls from the same cells)
-            d = distance_transform_edt(~occupied) * res - res / 2.0
-            self.field = np.clip(d, 0.0, self.max_dist).astype(np.float64)
-        else:
-            self.field = np.full(grid.shape, self.max_dist, np.float64)
-        # unknown cells and the free cells touching them: a beam ending there may have hit what the map
-        # left out (its edge is not known to the cell)
-        unknown = binary_dilation(grid.data == UNKNOWN) & ~occupied
-        self.unknown = np.ascontiguousarray(unknown, np.uint8)
+        self.occupied = grid.data == OCCUPIED
+        self.map_unknown = grid.data == UNKNOWN     # what the map leaves open; learn() may close some
+        self.hits = np.zeros(grid.shape, np.int32)  # per unknown cell: filter updates whose scan ended in it
+        self.misses = np.zeros(grid.shape, np.int32)  # ... and whose scan crossed it
+        self.any_unknown = bool(self.map_unknown.any())
+        self._open = np.ascontiguousarray(self.map_unknown, np.uint8)     # unknown and not learned yet
+        self._seen_hit = np.zeros(grid.shape, np.int32)   # the last scan that counted a cell (kernels.count_scan)
+        self._seen_miss = np.zeros(grid.shape, np.int32)
+        self._scans = 0
+        self.learned = 0                            # unknown cells taken as obstacles so far
+        self._rebuild()
         self.free_cells = np.argwhere(grid.data == FREE)
         if len(self.free_cells) == 0:
             raise LocalizerError(f"map {grid.source or '-'}: no free cell to localize in "
                                  f"({grid.shape[1]} x {grid.shape[0]} cells, none free)")
+
+    def _rebuild(self) -> None:
+        res = self.grid.resolution
+        if self.occupied.any():
+            # centre-to-centre distance minus half a cell: the distance to the obstacle's edge, where a
+            # beam ends (the simulator builds walls from the same cells)
+            d = distance_transform_edt(~self.occupied) * res - res / 2.0
+            self.field = np.clip(d, 0.0, self.max_dist).astype(np.float64)
+        else:
+            self.field = np.full(self.grid.shape, self.max_dist, np.float64)
+        # unknown cells and the free cells touching them: a beam ending there may have hit what the map
+        # left out (its edge is not known to the cell)
+        unknown = binary_dilation(self.map_unknown & ~self.occupied) & ~self.occupied
+        self.unknown = np.ascontiguousarray(unknown, np.uint8)
+
+    def _add_obstacles(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        """Cells become obstacles: the field can only come down, and only within ``max_dist`` of them, so
+        it is recomputed in that window alone (a few hundred cells, not the whole map)."""
+        self.occupied[rows, cols] = True
+        self._open[rows, cols] = 0
+        res = float(self.grid.resolution)
+        k = int(math.ceil(self.max_dist / res)) + 2
+        h, w = self.grid.shape
+        r0, r1 = max(0, int(rows.min()) - k), min(h, int(rows.max()) + k + 1)
+        c0, c1 = max(0, int(cols.min()) - k), min(w, int(cols.max()) + k + 1)
+        new = np.zeros((r1 - r0, c1 - c0), bool)
+        new[rows - r0, cols - c0] = True
+        d = np.clip(distance_transform_edt(~new) * res - res / 2.0, 0.0, self.max_dist)
+        np.minimum(self.field[r0:r1, c0:c1], d, out=self.field[r0:r1, c0:c1])
+        # the unknown mask changes only within one cell of the new obstacles: dilate in a window two cells
+        # around them and keep its inside, where every neighbour the dilation reads lies in the window
+        r0, r1 = max(0, int(rows.min()) - 2), min(h, int(rows.max()) + 3)
+        c0, c1 = max(0, int(cols.min()) - 2), min(w, int(cols.max()) + 3)
+        occ = self.occupied[r0:r1, c0:c1]
+        mask = binary_dilation(self.map_unknown[r0:r1, c0:c1] & ~occ) & ~occ
+        i0, j0 = (1 if r0 > 0 else 0), (1 if c0 > 0 else 0)
+        i1, j1 = mask.shape[0] - (1 if r1 < h else 0), mask.shape[1] - (1 if c1 < w else 0)
+        self.unknown[r0 + i0:r0 + i1, c0 + j0:c0 + j1] = mask[i0:i1, j0:j1]
+
+    def learn(self, pose: Pose3, points: np.ndarray, origin: tuple[float, float], hits_needed: int) -> int:
+        """Count, in the map's unknown cells, the returns of one scan (``points``, N x 2 in the base frame,
+        the laser at ``origin``) seen from ``pose``: a cell a return ends in is hit, a cell a beam crosses
+        on its way is missed. A cell hit in ``hits_needed`` scans, and hit more often than missed, becomes an
+        obstacle of the field (occupancy-grid mapping's counting form, Thrun et al. 2005 ch. 9, in the
+        cells the map does not know). Returns how many cells became obstacles.
+
+        Each return is carried a quarter cell on along its beam (its end lies on the surface of what it
+        hit, on the edge between the hit cell and the free one in front of it); a beam misses the cells
+        it crosses up to three quarters of a cell before its end. A cell counts once per scan either way,
+        so one scan's many beams on the same cell do not decide alone. Misses keep the cells in front of
+        a wall, which returns from a slightly wrong pose also end in, from thickening it towards the
+        robot."""
+        if len(points) == 0 or not self.any_unknown:
+            return 0
+        g = self.grid
+        c, s_ = math.cos(pose[2]), math.sin(pose[2])
+        ex = pose[0] + c * points[:, 0] - s_ * points[:, 1]
+        ey = pose[1] + s_ * points[:, 0] + c * points[:, 1]
+        lx = pose[0] + c * origin[0] - s_ * origin[1]
+        ly = pose[1] + s_ * origin[0] + c * origin[1]
+        self._scans += 1
+        touched = np.empty(len(points), np.int64)
+        n = kernels.count_scan(float(lx), float(ly), np.ascontiguousarray(ex), np.ascontiguousarray(ey),
+                               float(g.origin[0]), float(g.origin[1]), float(g.resolution), self._open,
+                               self._scans, self._seen_hit, self._seen_miss, self.hits, self.misses, touched)
+        hit = touched[:n]
+        flat_hits, flat_misses = self.hits.reshape(-1), self.misses.reshape(-1)
+        new = hit[(flat_hits[hit] >= hits_needed) & (flat_hits[hit] > flat_misses[hit])]
+        if len(new) == 0:
+            return 0
+        w = g.shape[1]
+        rr, cc = np.divmod(new, w)
+        self._add_obstacles(rr, cc)
+        self.learned += len(new)
+        return len(new)
 
     def distances(self, particles: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
         """N x B field values at the beam endpoints (``kernels.endpoint_distances``); -1 where the endpoint
@@ -150,6 +225,7 @@ class Beams:
     by: np.ndarray
     valid: int
     origin: tuple[float, float] = (0.0, 0.0)   # the laser's position in the base frame
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))   # every return, base frame
 
 
 def select_beams(ranges: np.ndarray, angles: np.ndarray, range_min: float, range_max: float,
@@ -159,15 +235,12 @@ def select_beams(ranges: np.ndarray, angles: np.ndarray, range_min: float, range
     angles = np.asarray(angles, np.float64)
     if ranges.shape != angles.shape or ranges.ndim != 1:
         raise LocalizerError(f"scan: {ranges.shape} ranges but {angles.shape} angles")
-    ok = np.isfinite(ranges) & (ranges >= range_min) & (ranges < range_max)
-    idx = np.flatnonzero(ok)
+    pts = scan_points(angles, ranges, range_min, range_max, sensor_pose)
+    idx = np.arange(len(pts))
     if len(idx) > max_beams:
         idx = idx[np.linspace(0, len(idx) - 1, max_beams).round().astype(np.int64)]
-    r, a = ranges[idx], angles[idx]
-    sx, sy, syaw = sensor_pose
-    lx, ly = r * np.cos(a), r * np.sin(a)
-    c, s = math.cos(syaw), math.sin(syaw)
-    return Beams(sx + c * lx - s * ly, sy + s * lx + c * ly, int(ok.sum()), (float(sx), float(sy)))
+    return Beams(pts[idx, 0].copy(), pts[idx, 1].copy(), len(pts), (float(sensor_pose[0]), float(sensor_pose[1])),
+                 pts)
 
 
 def beam_log_likelihood(dist: np.ndarray, cfg: LocalizerConfig, range_max: float,
@@ -336,6 +409,7 @@ class Estimate:
     match: float = 1.0                # fraction of the beams the map does not contradict (match_fraction)
     beams_used: int = 0
     beams_skipped: int = 0
+    learned: int = 0                  # the map's unknown cells taken as obstacles so far (``learn``)
     warning: str = ""                 # bad input met this cycle (the shell logs it)
 
 
@@ -465,7 +539,21 @@ class Localizer:
         s.match = self.match_fraction(s.estimate, beams)
         s.map_odom = relative_inverse(s.estimate, odom)
         self._judge(stamp)
+        self._learn(beams)
         return self._result(odom, True, used, skipped, warning)
+
+    def _learn(self, beams: Beams) -> None:
+        """Unknown cells the scan keeps hitting become obstacles of the field, while the estimate is one
+        to draw a map from (tracking, the cloud within ``learn_std_xy`` / ``learn_std_yaw``)."""
+        s, cfg = self.s, self.cfg
+        if not cfg.learn_unknown or self.status != TRACKING:
+            return
+        # the cloud's widest direction, not x and y: along a corridor running diagonally the spread lies
+        # between the axes
+        widest = float(np.linalg.eigvalsh(s.covariance[:2, :2])[-1])
+        if math.sqrt(max(0.0, widest)) > cfg.learn_std_xy or math.sqrt(s.covariance[2, 2]) > cfg.learn_std_yaw:
+            return
+        self.field.learn(s.estimate, beams.points, beams.origin, cfg.learn_hits)
 
     def _rebase(self, odom: Pose3) -> None:
         s = self.s
@@ -557,7 +645,7 @@ class Localizer:
         pose = compose(s.map_odom, odom) if odom is not None and s.mode != INITIALIZING else s.estimate
         return Estimate(pose=tuple(float(v) for v in pose), covariance=s.covariance.copy(), map_odom=s.map_odom,
                         status=self.status, particles=len(s.particles), updated=updated, match=s.match,
-                        beams_used=used, beams_skipped=skipped, warning=warning)
+                        beams_used=used, beams_skipped=skipped, learned=self.field.learned, warning=warning)
 
     def match_fraction(self, pose: Pose3, beams: Beams) -> float:
         """Fraction of the beams the map does not contradict from ``pose``: a beam is contradicted when its

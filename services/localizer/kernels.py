@@ -1,12 +1,13 @@
-"""The localizer's one hot loop, compiled with numba: every beam endpoint of every particle looked up in
-the likelihood field (the distance map of ``core.LikelihoodField``).
+"""The localizer's hot loops, compiled with numba: every beam endpoint of every particle looked up in
+the likelihood field (the distance map of ``core.LikelihoodField``), and one scan counted into the map's
+unknown cells (``count_scan``, for ``LikelihoodField.learn``).
 
 Why compiled: one update is particles x beams lookups (3000 x 60 = 180 000 at the start of a global
 search), each a rotation, a bilinear interpolation and four reads. As numpy that is some 15 temporary
 N x B arrays; the loop touches each value once. ``bench/bench_localizer.py`` measures both.
 
-The same Python function is the reference: ``endpoint_distances.py_func`` is the uncompiled body, and
-``tests/test_localizer.py`` checks that both give the same numbers.
+The same Python functions are the reference: ``endpoint_distances.py_func`` and ``count_scan.py_func``
+are the uncompiled bodies, and ``tests/test_localizer.py`` checks that both give the same numbers.
 """
 
 from __future__ import annotations
@@ -52,9 +53,48 @@ def endpoint_distances(particles, bx, by, field, unknown, ox, oy, res, max_dist,
             out[i, j] = d
 
 
+@njit(cache=True)
+def count_scan(lx, ly, ex, ey, ox, oy, res, open_, scan_id, seen_hit, seen_miss, hits, misses,
+               touched):  # pragma: no cover
+    """One scan, seen from the laser at (lx, ly) with returns at (ex[i], ey[i]) (map frame), counted
+    into the cells where ``open_`` is nonzero: the cell of each return carried a quarter cell on along
+    its beam gets a hit, every cell the beam crosses (sampled every half cell, up to three quarters of a
+    cell before its end) a miss; a cell at most one of each per scan (``seen_hit`` / ``seen_miss`` hold
+    the last ``scan_id`` that counted it). ``touched`` receives the flat indices of the cells hit; returns
+    their number."""
+    rows, cols = open_.shape
+    step = 0.5 * res
+    n = 0
+    for i in range(ex.shape[0]):
+        dx, dy = ex[i] - lx, ey[i] - ly
+        length = math.sqrt(dx * dx + dy * dy)
+        if length <= 0.0:
+            continue
+        ux, uy = dx / length, dy / length
+        k = 1
+        while k * step < length - 0.75 * res:
+            c = int(math.floor((lx + k * step * ux - ox) / res))
+            r = int(math.floor((ly + k * step * uy - oy) / res))
+            k += 1
+            if 0 <= r < rows and 0 <= c < cols and open_[r, c] and seen_miss[r, c] != scan_id:
+                seen_miss[r, c] = scan_id
+                misses[r, c] += 1
+        c = int(math.floor((ex[i] + 0.25 * res * ux - ox) / res))
+        r = int(math.floor((ey[i] + 0.25 * res * uy - oy) / res))
+        if 0 <= r < rows and 0 <= c < cols and open_[r, c] and seen_hit[r, c] != scan_id:
+            seen_hit[r, c] = scan_id
+            hits[r, c] += 1
+            touched[n] = r * cols + c
+            n += 1
+    return n
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) on tiny inputs of the types the filter uses."""
     field = np.zeros((3, 3), np.float64)
     out = np.empty((1, 1), np.float64)
     endpoint_distances(np.zeros((1, 3)), np.zeros(1), np.zeros(1), field, np.zeros((3, 3), np.uint8), 0.0, 0.0,
                        0.1, 2.0, out)
+    counts = np.zeros((3, 3), np.int32)
+    count_scan(0.05, 0.05, np.array([0.25]), np.array([0.05]), 0.0, 0.0, 0.1, np.ones((3, 3), np.uint8), 1,
+               counts.copy(), counts.copy(), counts.copy(), counts.copy(), np.zeros(1, np.int64))

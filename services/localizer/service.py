@@ -110,7 +110,7 @@ class LocalizerService:
             stamp=stamp, seq=seq, state=est.status, particles=est.particles,
             std_xy=math.sqrt(max(0.0, cov[0, 0], cov[1, 1])), std_yaw=math.sqrt(max(0.0, cov[2, 2])),
             match=min(1.0, max(0.0, est.match)), beams_used=est.beams_used, beams_skipped=est.beams_skipped,
-            updated=est.updated, message=est.warning))
+            updated=est.updated, learned_cells=est.learned, message=est.warning))
         if est.status != self.last_state:
             self.last_state = est.status
             self.node.log.info("state %s (%d particles, match %.2f)", est.status, est.particles, est.match)

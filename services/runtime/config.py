@@ -471,6 +471,10 @@ class LocalizerConfig(_Section):
     odom_jump: float = Pos
     odom_wait: float = NonNeg
     map_resolution: float = Pos
+    learn_unknown: bool
+    learn_hits: int = Field(ge=1)
+    learn_std_xy: float = Pos
+    learn_std_yaw: float = Pos
 
     @model_validator(mode="after")
     def _consistent(self):

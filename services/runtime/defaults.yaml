@@ -406,3 +406,10 @@ localizer:
   odom_jump: 1.0              # m of odometry between two scans taken as a reset of odometry, not motion
   odom_wait: 0.5              # s (stamps) to wait for odometry at a scan's stamp before using the latest
   map_resolution: 0.05        # m per cell when the map is rasterized from a scenario's primitives
+  learn_unknown: true         # ours [no AMCL option]: a map cell marked unknown that the laser hits in
+                              #   learn_hits filter updates becomes an obstacle of the localizer's field.
+                              #   MRPB's partially-unknown maps mark left-out walls unknown; where they are all
+                              #   the laser sees, no beam is usable and odometry alone drifts 0.3-0.5 m
+  learn_hits: 3               # filter updates (each at least update_min_d apart) that must hit the cell
+  learn_std_xy: 0.1           # m; learn only while the cloud is this tight ...
+  learn_std_yaw: 0.05         # rad (3 deg); ... and this (at 4 m, 3 deg is 0.2 m)
