@@ -14,7 +14,10 @@ time per filter update (682 beams in, ``max_beams`` used; and all 682 used); the
 with its wheels still) with a global re-initialization (``zenav pose --global``) and with Augmented MCL's
 injection (``localizer.recovery: true``), in the three rooms and on MRPB room02.
 
-    .venv/bin/python bench/bench_localizer.py [--suite mrpb paper] [--seeds 1] [--limit N]
+    .venv/bin/python bench/bench_localizer.py [--suite mrpb paper] [--seeds 1] [--limit N] [--set S.K=V]
+        [--versus localizer.learn_unknown=false] [--skip timing global kidnap global-mrpb search-timing]
+
+``--versus`` runs the accuracy drives a second time with its overrides and prints the two side by side.
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ def cases(suites: list[str]) -> list[tuple[str, scenario_mod.Scenario]]:
 
 
 def drive_case(sc, cfg, seed: int):
-    """(errors K x 2 from SETTLE on, update times s, statuses)."""
+    """(errors K x 2 from SETTLE on, update times s, statuses, unknown cells learned)."""
     drive = make_drive(sc, cfg, drift=REALISTIC_DRIFT, seed=seed)
     scanner = Scanner(sc, cfg, seed=seed)
     movers = [MoverTrack(m) for m in sc.moving]
@@ -89,7 +92,7 @@ def drive_case(sc, cfg, seed: int):
                 states.append(est.status)
     finally:
         scanner.close()
-    return np.asarray(errs).reshape(-1, 2), times, states
+    return np.asarray(errs).reshape(-1, 2), times, states, loc.field.learned
 
 
 def stats(err: np.ndarray) -> str:
@@ -105,12 +108,12 @@ def accuracy(suites, cfg, seeds: int, limit: int | None) -> dict[str, np.ndarray
     chosen = cases(suites)[:limit] if limit else cases(suites)
     for suite, sc in chosen:
         for seed in range(seeds):
-            err, times, states = drive_case(sc, cfg, seed)
+            err, times, states, learned = drive_case(sc, cfg, seed)
             all_times += times
             by_suite.setdefault(suite, []).append(err)
             lost = sum(s != TRACKING for s in states) / max(1, len(states))
-            print(f"{suite:13s} {sc.name:40s} s{seed} {len(err):4d} scans  {stats(err)}  not tracking {lost:4.0%}",
-                  flush=True)
+            print(f"{suite:13s} {sc.name:40s} s{seed} {len(err):4d} scans  {stats(err)}  not tracking {lost:4.0%}  "
+                  f"learned {learned:4d} cells", flush=True)
     print()
     for suite, errs in by_suite.items():
         e = np.vstack(errs)
@@ -347,12 +350,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--suite", nargs="+", default=["mrpb", "paper"], choices=("mrpb", "paper"))
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--limit", type=int)
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="config override for every part (e.g. localizer.alpha3=0.01)")
+    p.add_argument("--versus", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="run the accuracy part again with these overrides on top, side by side (e.g. "
+                        "localizer.learn_unknown=false)")
     p.add_argument("--skip", nargs="*", default=[],
                    choices=("accuracy", "timing", "global", "kidnap", "global-mrpb", "search-timing"))
     args = p.parse_args(argv)
-    cfg = load_config()
+    cfg = load_config(overrides=args.set)
     if "accuracy" not in args.skip:
-        accuracy(args.suite, cfg, args.seeds, args.limit)
+        got = {"as configured": accuracy(args.suite, cfg, args.seeds, args.limit)}
+        if args.versus:
+            label = " ".join(args.versus)
+            print(f"\n## the same with {label}")
+            got[label] = accuracy(args.suite, load_config(overrides=[*args.set, *args.versus]), args.seeds, args.limit)
+            print("\n## side by side")
+            for suite in got["as configured"]:
+                for name, by_suite in got.items():
+                    print(f"SUITE {suite:13s} {name:40s} {stats(by_suite[suite])}")
     if "timing" not in args.skip:
         timing(cfg)
     if "global" not in args.skip:

@@ -16,7 +16,8 @@ Written to ``--out`` (default ``out/bench/<suite>``):
 - ``scenarios/``: the scenario files the services were given; ``logs/``: each service's log per run;
 - ``campaign.json``: which runs of the suite this folder holds (for ``zenav bench merge``).
 
-``--jobs N`` runs N cases at a time, ``--shard K/N`` one slice of the suite, and ``zenav bench merge
+``--match GLOB`` keeps the cases whose name matches (``--match '*partially_unknown*'``), ``--jobs N`` runs N
+cases at a time, ``--shard K/N`` one slice of the suite, and ``zenav bench merge
 DIR... --out DIR`` joins slices into one table (``zenav.campaign``; docs/benchmarks.md).
 
 A failed run (a crash, a service that would not start, a timeout) is a row with its reason; it never
@@ -524,6 +525,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", default=DEFAULT_DATA, help="folder holding barn/ and mrpb/ (env ZENAV_DATA)")
     p.add_argument("--worlds", type=parse_worlds, help="BARN world indices of the split, e.g. 1-5,9")
     p.add_argument("--limit", type=int, help="only the first N cases")
+    p.add_argument("--match", action="append", default=[], metavar="GLOB",
+                   help="only the cases whose name matches (fnmatch; repeatable, any may match), e.g. "
+                        "'*partially_unknown*'; applied before --limit")
     p.add_argument("--laser", choices=("paper", "urg04lx", "ust10"), help="override the cases' laser profile")
     p.add_argument("--noise", type=float, help="override the cases' range noise (m)")
     p.add_argument("--out", type=Path, help="output folder (default out/bench/<suite>)")
@@ -571,6 +575,13 @@ def main(argv: list[str] | None = None) -> int:
     if suite_name not in ("barn-train", "barn-test", "mrpb"):     # those apply laser and noise themselves
         cases = [Case(_with_laser(c.scenario, args.laser, args.noise), c.t_opt, c.group, c.overrides)
                  for c in cases]
+    if args.match:
+        import fnmatch
+
+        cases = [c for c in cases if any(fnmatch.fnmatchcase(c.scenario.name, g) for g in args.match)]
+        if not cases:
+            print(f"zenav bench: no case of {' '.join(args.suite)} matches {' or '.join(args.match)}", file=sys.stderr)
+            return 2
     if args.limit:
         cases = cases[:args.limit]
     opts = SuiteOptions(controllers=controllers, seeds=max(1, args.seeds), runs=max(1, args.runs),
