@@ -497,6 +497,11 @@ def test_the_full_stack_reaches_the_goal_with_the_localizer_and_no_truth_pose(tm
     assert result.localization["without_covariance"] == 0     # sensor_sim published no truth on `pose`
     log = (tmp_path / "logs" / "localizer.log").read_text()
     assert "state tracking" in log
+    # the run keeps where the robot believed it was, for its picture: close to the true path throughout
+    est, traj = np.asarray(result.estimate), np.asarray(result.trajectory)
+    assert len(est) > 0.8 * result.time / 0.1
+    gap = np.hypot(est[:, None, 1] - traj[None, :, 1], est[:, None, 2] - traj[None, :, 2]).min(axis=1)
+    assert np.percentile(gap, 99) < 0.2
 
 
 def no_return_scan(stamp: float):

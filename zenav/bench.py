@@ -268,7 +268,8 @@ def picture(path: Path, scen: Scenario, result, metrics: RunMetrics) -> Path | N
                     modules=result.modules, plan=np.asarray(result.plan) if result.plan else None,
                     start=scen.robot.start, goal=scen.goal.pose, goal_tolerance=scen.goal.radius,
                     collisions=np.asarray(result.collision_points) if result.collision_points else None,
-                    grid=scen.world_map(), title=title, moving=list(scen.moving))
+                    grid=scen.world_map(), title=title, moving=list(scen.moving),
+                    estimate=np.asarray(result.estimate)[:, 1:3] if result.estimate else None)
 
 
 # --- the suite -------------------------------------------------------------------------------------------

@@ -56,8 +56,9 @@ class RunResult:
     modules: list[str] = field(default_factory=list)             # active module at each trajectory row
     collision_points: list[list[float]] = field(default_factory=list)
     plan: list[list[float]] = field(default_factory=list)
-    # with --pose localizer: its error against the truth at the same stamps (m, m, deg)
+    # with --pose localizer: its error against the truth at the same stamps (m, m, deg), and its poses
     localization: dict[str, float] = field(default_factory=dict)
+    estimate: list[list[float]] = field(default_factory=list)     # t, x, y, yaw of the localizer's pose
 
     @property
     def speedup(self) -> float:
@@ -65,7 +66,7 @@ class RunResult:
 
     def summary(self) -> dict:
         d = asdict(self)
-        for k in ("trajectory", "modules", "collision_points", "plan"):
+        for k in ("trajectory", "modules", "collision_points", "plan", "estimate"):
             d.pop(k)
         d["speedup"] = round(self.speedup, 2)
         return d
@@ -488,6 +489,7 @@ def _finish(result: RunResult, rec: Recorder, end_stamp: float | None, goal: Goa
     judge_arrival(result, goal, arrived is not None)
     if result.pose_source == LOCALIZER:
         result.localization = localization_error(truth, rec.poses)
+        result.estimate = [[p.stamp, p.pose.x, p.pose.y, p.pose.yaw] for p in rec.poses if p.stamp > 0.0]
     result.behavior_switches = sum(a.module != b.module for a, b in zip(states, states[1:]))
     dt = np.diff(traj[:, 0], append=traj[-1, 0])
     for m in set(modules):
