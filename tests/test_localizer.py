@@ -65,6 +65,7 @@ def test_compiled_endpoint_lookup_equals_its_python_body():
 def test_compiled_scan_count_equals_its_python_body():
     rng = np.random.default_rng(1)
     open_ = (rng.random((40, 50)) < 0.5).astype(np.uint8)
+    occupied = ((rng.random((40, 50)) < 0.02) & (open_ == 0)).astype(np.uint8)
     ex, ey = rng.uniform(-0.5, 3.0, 80), rng.uniform(-0.5, 2.5, 80)
     got = []
     for fn in (kernels.count_scan, kernels.count_scan.py_func):
@@ -72,7 +73,7 @@ def test_compiled_scan_count_equals_its_python_body():
         touched = np.zeros(80, np.int64)
         n = 0
         for scan_id in (1, 2):                     # the second scan repeats the first: every cell counts again
-            n += fn(1.2, 0.9, ex, ey, 0.0, 0.0, 0.05, open_, scan_id, *z, touched[n:])
+            n += fn(1.2, 0.9, ex, ey, 0.0, 0.0, 0.05, open_, occupied, scan_id, *z, touched[n:])
         got.append((n, touched[:n].copy(), *z))
     fast, slow = got
     assert fast[0] == slow[0] and all(np.array_equal(a, b) for a, b in zip(fast[1:], slow[1:]))
@@ -378,6 +379,24 @@ def test_a_cell_the_beams_cross_as_often_as_they_end_in_is_not_learned():
         assert field.learn(pose, np.array([[2.0, 0.0]]), (0.0, 0.0), hits) == 0
     assert field.learn(pose, np.array([[2.0, 0.0]]), (0.0, 0.0), hits) == 1
     assert field.occupied[30, 60] and field.hits[30, 60] == hits + 1
+
+
+def test_returns_behind_a_known_face_are_never_learned():
+    """A map_server map marks unknown what lies behind a wall's face; returns that overshoot the face
+    (a pose a little off, range noise) end there. Taken as obstacles they would read as perfect hits
+    however far the pose is off towards the wall: a beam that crosses an obstacle counts nothing."""
+    data = unknown_wall().data.copy()
+    data[5:55, 60] = OCCUPIED                        # the face is known, the cells behind it unknown
+    field = LikelihoodField(OccupancyGrid(data, 0.05, source="room"), CFG.localizer.likelihood_max_dist)
+    pose = (1.0, 1.525, 0.0)
+    for _ in range(5 * CFG.localizer.learn_hits):
+        field.learn(pose, np.array([[2.06, 0.0], [2.06, 0.3]]), (0.0, 0.0), CFG.localizer.learn_hits)
+    assert field.learned == 0 and field.hits.sum() == 0 and field.misses.sum() == 0
+    assert field.unknown[30, 61] == 1                # still a cell that says nothing
+    # the same cell seen from behind the wall is a face
+    for _ in range(CFG.localizer.learn_hits):
+        field.learn((3.5, 1.525, math.pi), np.array([[0.4, 0.0]]), (0.0, 0.0), CFG.localizer.learn_hits)
+    assert field.learned == 1 and field.occupied[30, 61]
 
 
 def test_the_localizer_learns_only_while_tracking_on_a_tight_cloud():

@@ -113,6 +113,7 @@ class LikelihoodField:
         self.misses = np.zeros(grid.shape, np.int32)  # ... and whose scan crossed it
         self.any_unknown = bool(self.map_unknown.any())
         self._open = np.ascontiguousarray(self.map_unknown, np.uint8)     # unknown and not learned yet
+        self._occupied_u8 = np.ascontiguousarray(self.occupied, np.uint8)
         self._seen_hit = np.zeros(grid.shape, np.int32)   # the last scan that counted a cell (kernels.count_scan)
         self._seen_miss = np.zeros(grid.shape, np.int32)
         self._scans = 0
@@ -142,6 +143,7 @@ class LikelihoodField:
         it is recomputed in that window alone (a few hundred cells, not the whole map)."""
         self.occupied[rows, cols] = True
         self._open[rows, cols] = 0
+        self._occupied_u8[rows, cols] = 1
         res = float(self.grid.resolution)
         k = int(math.ceil(self.max_dist / res)) + 2
         h, w = self.grid.shape
@@ -173,7 +175,9 @@ class LikelihoodField:
         it crosses up to three quarters of a cell before its end. A cell counts once per scan either way,
         so one scan's many beams on the same cell do not decide alone. Misses keep the cells in front of
         a wall, which returns from a slightly wrong pose also end in, from thickening it towards the
-        robot."""
+        robot; a beam that crosses an obstacle (known or learned) counts nothing beyond it, which keeps
+        the inside of a wall (a map_server map marks unknown what lies behind a wall's face) from being
+        taken for a wall's face: a return that overshoots a face reads as saying nothing, as before."""
         if len(points) == 0 or not self.any_unknown:
             return 0
         g = self.grid
@@ -186,7 +190,7 @@ class LikelihoodField:
         touched = np.empty(len(points), np.int64)
         n = kernels.count_scan(float(lx), float(ly), np.ascontiguousarray(ex), np.ascontiguousarray(ey),
                                float(g.origin[0]), float(g.origin[1]), float(g.resolution), self._open,
-                               self._scans, self._seen_hit, self._seen_miss, self.hits, self.misses, touched)
+                               self._occupied_u8, self._scans, self._seen_hit, self._seen_miss, self.hits, self.misses, touched)
         hit = touched[:n]
         flat_hits, flat_misses = self.hits.reshape(-1), self.misses.reshape(-1)
         new = hit[(flat_hits[hit] >= hits_needed) & (flat_hits[hit] > flat_misses[hit])]
