@@ -18,9 +18,14 @@ SERVICES = ("planner", "sensor_sim", "motor_bridge", "local_map", "behavior")
 
 
 def children_of(pid: int) -> list[int]:
-    """From /proc (every thread's children), so the test needs no procps on the machine."""
+    """From /proc (every thread's children), so the test needs no procps on the machine. A process that
+    exits while it is read (a compile step, a worker ending) has no children."""
     kids: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*"):
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return kids
+    for task in tasks:
         try:
             kids += [int(k) for k in (task / "children").read_text().split()]
         except OSError:
