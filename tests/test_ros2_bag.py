@@ -149,7 +149,10 @@ def test_zenav_play_live_feeds_scan_and_odom_into_a_running_local_map(router, pr
         assert bag.feed(contents, probe.session, Keys("robot/r1"), rate=1.0) == len(scans) + len(contents.of("odom"))
         last = probe.wait_for("local_map", lambda g: g.scan_seq == scans[-1].seq, timeout=20.0)
     assert last.origin.x == pytest.approx(contents.of("odom")[-1].pose.x, abs=0.2)
-    assert {g.scan_seq for g in probe.got("local_map")} >= {s.seq for s in scans[-10:]}
+    # every map is of a played scan, in the bag's order (how many it keeps up with is local_map's speed:
+    # bench/bench_cores.py measures that)
+    mapped = [g.scan_seq for g in probe.got("local_map")]
+    assert set(mapped) <= {s.seq for s in scans} and mapped == sorted(mapped) and len(mapped) >= 2
 
 
 @pytest.mark.integration
