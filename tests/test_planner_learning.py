@@ -10,10 +10,10 @@ import numpy as np
 import yaml
 
 from navlib.scenario import Scenario
-from schemas import Goal, LaserScan, Pose, Pose2D, ReplanReply, ReplanRequest, keys
+from schemas import Goal, LaserScan, LocalizerState, LocalizerStatus, Pose, Pose2D, ReplanReply, ReplanRequest, keys
 from services.planner.core import PlannerCore
 from services.runtime import load_config
-from zenav.testing import ServiceProcess
+from zenav.testing import ServiceProcess, wait_until
 
 CFG = load_config()
 WORLD = {"name": "block", "world": {"bounds": [0, 0, 12, 6], "boxes": [{"at": [6.0, 3.25], "size": [6.0, 3.5]}]},
@@ -147,5 +147,39 @@ def test_the_service_learns_each_scan_at_its_pose_and_replans_around_it(router, 
             assert reply.path.ok, svc.log()
             if max_y_near(reply.path.poses, 6.0) > 4.0:
                 break
+            assert time.monotonic() < deadline, svc.log()
+            stamp += 0.1
+
+
+def test_no_scan_is_learned_while_the_localizer_is_lost(router, probe, tmp_path):
+    """At a wrong pose a scan would mark walls where there are none: while the localizer reports `lost`
+    the planner's plans ignore the wall its scans show; once it tracks again, they go around it."""
+    path = tmp_path / "block.yaml"
+    path.write_text(yaml.safe_dump(WORLD))
+    probe.record(keys.PLAN)
+
+    def replan(stamp: float) -> np.ndarray:
+        probe.put(keys.SCAN, LaserScan(stamp=stamp, angle_min=float(ANGLES[0]), angle_increment=np.deg2rad(0.5),
+                                       range_min=RANGE_MIN, range_max=RANGE_MAX, ranges=wall_scan().astype(np.float32)))
+        req = ReplanRequest(stamp=stamp, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
+                            obstacles=np.zeros((0, 2), np.float32))
+        replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=req.encode(), timeout=5.0))
+        reply = ReplanReply.decode(replies[0].ok.payload.to_bytes())
+        assert reply.path.ok
+        return reply.path.poses
+
+    with ServiceProcess("planner", router.endpoint, "--scenario", str(path),
+                        "--set", "planner.learn_from_laser=true", log_dir=tmp_path) as svc:
+        probe.wait_alive("planner")
+        probe.put(keys.LOCALIZER_STATUS, LocalizerStatus(stamp=0.5, state=LocalizerState.LOST))
+        wait_until(lambda: "scans are not learned" in svc.log(), 10.0, "the planner hearing the localizer lost")
+        stamp = 1.0
+        for _ in range(8):                       # more rounds than the tracking test below ever needed
+            assert max_y_near(replan(stamp), 6.0) < 1.0, svc.log()
+            stamp += 0.1
+        probe.put(keys.LOCALIZER_STATUS, LocalizerStatus(stamp=stamp, state=LocalizerState.TRACKING))
+        wait_until(lambda: "learning from the laser again" in svc.log(), 10.0, "the planner hearing it track")
+        deadline = time.monotonic() + 10.0
+        while max_y_near(replan(stamp), 6.0) < 4.0:
             assert time.monotonic() < deadline, svc.log()
             stamp += 0.1

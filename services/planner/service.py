@@ -15,7 +15,10 @@ at the ``pose`` of its stamp (it waits for that pose, or ``POSE_WAIT`` s of scan
 do) and given to the core's learned layer, which clears what the scan sees through and marks what it hits
 (walls the map does not show), so later plans and replans go around them. A replan request carries the
 robot's pose at its stamp; the scans up to that stamp are learned with it before the plan, so in lockstep
-a replan sees exactly the scans before it, whatever order the messages took.
+a replan sees exactly the scans before it, whatever order the messages took. While the localizer reports
+``lost`` or ``global`` on ``localizer/status`` (LocalizerStatus), no scan is learned: at a wrong pose a
+scan would mark walls where there are none and clear the real ones. Without a localizer (truth or odometry
+as the pose) nothing is heard there and every scan is learned.
 
 Time: the core is handed message stamps (the goal's, the pose's, the request's), never the wall clock.
 """
@@ -24,7 +27,8 @@ from __future__ import annotations
 
 import argparse
 
-from schemas import Goal, LaserScan, Path, PathReason, Pose2D, ReplanReply, ReplanRequest, keys
+from schemas import (Goal, LaserScan, LocalizerState, LocalizerStatus, Path, PathReason, Pose2D, ReplanReply,
+                     ReplanRequest, keys)
 from services.runtime import Node, StampMatcher, interpolate_pose, run_service, service_parser
 from navlib import scenario as scenarios
 from navlib.geometry import compose
@@ -36,6 +40,7 @@ from .core import NO_PATH, OK, PlannerCore, PlanResult
 NAME = "planner"
 POSE_WAIT = 0.5          # s of scan time a scan waits for the pose at its stamp (behavior's grids wait as long)
 MAX_PENDING_SCANS = 10   # scans held meanwhile: 1 s at 10 Hz
+UNTRUSTED = (LocalizerState.LOST.value, LocalizerState.GLOBAL.value)   # poses no scan is learned at
 
 
 class PlannerService:
@@ -56,9 +61,12 @@ class PlannerService:
             self.core.register_obstacles(points, stamp)
         # scans waiting for the pose at their stamp; None without the learned layer (no scan is read)
         self.sync: StampMatcher[LaserScan, tuple] | None = None
+        self.localization = ""                  # the localizer's last state ("" while none is heard)
+        self.unlearned = 0                      # scans not learned because the localizer did not track
         if cfg.planner.learn_from_laser:
             self.sync = StampMatcher(POSE_WAIT, MAX_PENDING_SCANS, interpolate=interpolate_pose)
             node.subscribe(keys.SCAN, LaserScan, self.on_scan, depth=MAX_PENDING_SCANS)
+            node.subscribe(keys.LOCALIZER_STATUS, LocalizerStatus, self.on_localizer_status)
         rows, cols = grid.shape
         node.log.info("map %s: %d x %d cells at %.3f m, inflation %.2f m", grid.source or "-", cols, rows,
                       grid.resolution, self.core.inflation)
@@ -75,7 +83,21 @@ class PlannerService:
     def on_scan(self, scan: LaserScan) -> None:
         self._learn(self.sync.add_primary(scan.stamp, scan))
 
+    def on_localizer_status(self, msg: LocalizerStatus) -> None:
+        state = LocalizerState(msg.state).value
+        if state == self.localization:
+            return
+        if state in UNTRUSTED:
+            self.node.log.warning("localizer %s: scans are not learned until it tracks again", state)
+        elif self.localization in UNTRUSTED:
+            self.node.log.info("localizer %s: learning from the laser again (%d scans left out)", state,
+                               self.unlearned)
+        self.localization = state
+
     def _learn(self, ready: list[tuple[LaserScan, tuple]]) -> None:
+        if self.localization in UNTRUSTED:
+            self.unlearned += len(ready)
+            return
         for scan, pose in ready:
             self.core.learn_scan(compose(pose, scan.sensor_pose.as_tuple()), scan.ranges, scan.angles,
                                  scan.range_min, scan.range_max, scan.stamp)
