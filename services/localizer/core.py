@@ -47,7 +47,7 @@ import numpy as np
 from scipy.ndimage import binary_dilation, distance_transform_edt
 
 from navlib.beams import scan_points
-from navlib.geometry import compose, relative, wrap
+from navlib.geometry import compose, from_frame, relative, wrap
 from navlib.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from services.runtime.config import LocalizerConfig
 
@@ -109,13 +109,12 @@ class LikelihoodField:
         self.max_dist = float(max_dist)
         self.occupied = grid.data == OCCUPIED
         self.map_unknown = grid.data == UNKNOWN     # what the map leaves open; learn() may close some
-        self.hits = np.zeros(grid.shape, np.int32)  # per unknown cell: filter updates whose scan ended in it
-        self.misses = np.zeros(grid.shape, np.int32)  # ... and whose scan crossed it
+        # per cell: the filter updates whose scan ended in it, and crossed it; and the last scan that counted
+        # it either way (kernels.count_scan). Allocated by the first learn(): four grids of int32 are more
+        # than the field itself, and a localizer with learn_unknown off never needs them
+        empty = np.zeros((0, 0), np.int32)
+        self.hits, self.misses, self._seen_hit, self._seen_miss = empty, empty, empty, empty
         self.any_unknown = bool(self.map_unknown.any())
-        self._open = np.ascontiguousarray(self.map_unknown, np.uint8)     # unknown and not learned yet
-        self._occupied_u8 = np.ascontiguousarray(self.occupied, np.uint8)
-        self._seen_hit = np.zeros(grid.shape, np.int32)   # the last scan that counted a cell (kernels.count_scan)
-        self._seen_miss = np.zeros(grid.shape, np.int32)
         self._scans = 0
         self.learned = 0                            # unknown cells taken as obstacles so far
         self._rebuild()
@@ -124,44 +123,46 @@ class LikelihoodField:
             raise LocalizerError(f"map {grid.source or '-'}: no free cell to localize in "
                                  f"({grid.shape[1]} x {grid.shape[0]} cells, none free)")
 
+    def _edge_distance(self, occupied: np.ndarray) -> np.ndarray:
+        """Per cell, the distance to the nearest ``occupied`` cell's edge, capped at ``max_dist``: centre to
+        centre minus half a cell, where a beam ends (the simulator builds walls from the same cells)."""
+        if not occupied.any():
+            return np.full(occupied.shape, self.max_dist, np.float64)
+        res = float(self.grid.resolution)
+        return np.clip(distance_transform_edt(~occupied) * res - res / 2.0, 0.0, self.max_dist)
+
+    @staticmethod
+    def _says_nothing(map_unknown: np.ndarray, occupied: np.ndarray) -> np.ndarray:
+        """The unknown cells not taken as obstacles and the free cells touching them: a beam ending there
+        may have hit what the map left out (its edge is not known to the cell)."""
+        return binary_dilation(map_unknown & ~occupied) & ~occupied
+
     def _rebuild(self) -> None:
-        res = self.grid.resolution
-        if self.occupied.any():
-            # centre-to-centre distance minus half a cell: the distance to the obstacle's edge, where a
-            # beam ends (the simulator builds walls from the same cells)
-            d = distance_transform_edt(~self.occupied) * res - res / 2.0
-            self.field = np.clip(d, 0.0, self.max_dist).astype(np.float64)
-        else:
-            self.field = np.full(self.grid.shape, self.max_dist, np.float64)
-        # unknown cells and the free cells touching them: a beam ending there may have hit what the map
-        # left out (its edge is not known to the cell)
-        unknown = binary_dilation(self.map_unknown & ~self.occupied) & ~self.occupied
-        self.unknown = np.ascontiguousarray(unknown, np.uint8)
+        self.field = self._edge_distance(self.occupied)
+        self.unknown = np.ascontiguousarray(self._says_nothing(self.map_unknown, self.occupied), np.uint8)
 
     def _add_obstacles(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """Cells become obstacles: the field can only come down, and only within ``max_dist`` of them, so
-        it is recomputed in that window alone (a few hundred cells, not the whole map)."""
+        it is recomputed in that window alone (a few hundred cells, not the whole map); the unknown mask
+        changes only within a cell of them."""
         self.occupied[rows, cols] = True
-        self._open[rows, cols] = 0
-        self._occupied_u8[rows, cols] = 1
-        res = float(self.grid.resolution)
-        k = int(math.ceil(self.max_dist / res)) + 2
         h, w = self.grid.shape
-        r0, r1 = max(0, int(rows.min()) - k), min(h, int(rows.max()) + k + 1)
-        c0, c1 = max(0, int(cols.min()) - k), min(w, int(cols.max()) + k + 1)
-        new = np.zeros((r1 - r0, c1 - c0), bool)
-        new[rows - r0, cols - c0] = True
-        d = np.clip(distance_transform_edt(~new) * res - res / 2.0, 0.0, self.max_dist)
-        np.minimum(self.field[r0:r1, c0:c1], d, out=self.field[r0:r1, c0:c1])
-        # the unknown mask changes only within one cell of the new obstacles: dilate in a window two cells
-        # around them and keep its inside, where every neighbour the dilation reads lies in the window
-        r0, r1 = max(0, int(rows.min()) - 2), min(h, int(rows.max()) + 3)
-        c0, c1 = max(0, int(cols.min()) - 2), min(w, int(cols.max()) + 3)
-        occ = self.occupied[r0:r1, c0:c1]
-        mask = binary_dilation(self.map_unknown[r0:r1, c0:c1] & ~occ) & ~occ
-        i0, j0 = (1 if r0 > 0 else 0), (1 if c0 > 0 else 0)
-        i1, j1 = mask.shape[0] - (1 if r1 < h else 0), mask.shape[1] - (1 if c1 < w else 0)
-        self.unknown[r0 + i0:r0 + i1, c0 + j0:c0 + j1] = mask[i0:i1, j0:j1]
+
+        def window(margin: int) -> tuple[slice, slice]:
+            return (slice(max(0, int(rows.min()) - margin), min(h, int(rows.max()) + margin + 1)),
+                    slice(max(0, int(cols.min()) - margin), min(w, int(cols.max()) + margin + 1)))
+
+        win = window(int(math.ceil(self.max_dist / float(self.grid.resolution))) + 2)
+        new = np.zeros((win[0].stop - win[0].start, win[1].stop - win[1].start), bool)
+        new[rows - win[0].start, cols - win[1].start] = True
+        np.minimum(self.field[win], self._edge_distance(new), out=self.field[win])
+        # dilate in a window two cells around the new obstacles and keep its inside, where every neighbour
+        # the dilation reads lies in the window (at the map's border, the border itself)
+        win = window(2)
+        mask = self._says_nothing(self.map_unknown[win], self.occupied[win])
+        inner = tuple(slice(sl.start + (sl.start > 0), sl.stop - (sl.stop < n)) for sl, n in zip(win, (h, w)))
+        in_mask = tuple(slice(a.start - sl.start, a.stop - sl.start) for a, sl in zip(inner, win))
+        self.unknown[inner] = mask[in_mask]
 
     def learn(self, pose: Pose3, points: np.ndarray, origin: tuple[float, float], hits_needed: int) -> int:
         """Count, in the map's unknown cells, the returns of one scan (``points``, N x 2 in the base frame,
@@ -181,23 +182,22 @@ class LikelihoodField:
         if len(points) == 0 or not self.any_unknown:
             return 0
         g = self.grid
-        c, s_ = math.cos(pose[2]), math.sin(pose[2])
-        ex = pose[0] + c * points[:, 0] - s_ * points[:, 1]
-        ey = pose[1] + s_ * points[:, 0] + c * points[:, 1]
-        lx = pose[0] + c * origin[0] - s_ * origin[1]
-        ly = pose[1] + s_ * origin[0] + c * origin[1]
+        if self.hits.size == 0:
+            self.hits, self.misses, self._seen_hit, self._seen_miss = (np.zeros(g.shape, np.int32) for _ in range(4))
+        ends = from_frame(points, pose)
+        (lx, ly), = from_frame(np.array([origin], np.float64), pose)
         self._scans += 1
         touched = np.empty(len(points), np.int64)
-        n = kernels.count_scan(float(lx), float(ly), np.ascontiguousarray(ex), np.ascontiguousarray(ey),
-                               float(g.origin[0]), float(g.origin[1]), float(g.resolution), self._open,
-                               self._occupied_u8, self._scans, self._seen_hit, self._seen_miss, self.hits, self.misses, touched)
+        n = kernels.count_scan(float(lx), float(ly), np.ascontiguousarray(ends[:, 0]), np.ascontiguousarray(ends[:, 1]),
+                               float(g.origin[0]), float(g.origin[1]), float(g.resolution), self.map_unknown,
+                               self.occupied, self._scans, self._seen_hit, self._seen_miss, self.hits, self.misses,
+                               touched)
         hit = touched[:n]
         flat_hits, flat_misses = self.hits.reshape(-1), self.misses.reshape(-1)
         new = hit[(flat_hits[hit] >= hits_needed) & (flat_hits[hit] > flat_misses[hit])]
         if len(new) == 0:
             return 0
-        w = g.shape[1]
-        rr, cc = np.divmod(new, w)
+        rr, cc = np.divmod(new, g.shape[1])
         self._add_obstacles(rr, cc)
         self.learned += len(new)
         return len(new)

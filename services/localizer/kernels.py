@@ -54,16 +54,16 @@ def endpoint_distances(particles, bx, by, field, unknown, ox, oy, res, max_dist,
 
 
 @njit(cache=True)
-def count_scan(lx, ly, ex, ey, ox, oy, res, open_, occupied, scan_id, seen_hit, seen_miss, hits, misses,
+def count_scan(lx, ly, ex, ey, ox, oy, res, unknown, occupied, scan_id, seen_hit, seen_miss, hits, misses,
                touched):  # pragma: no cover
     """One scan, seen from the laser at (lx, ly) with returns at (ex[i], ey[i]) (map frame), counted
-    into the cells where ``open_`` is nonzero: the cell of each return carried a quarter cell on along
+    into the open cells (``unknown`` and not ``occupied``, both boolean grids): the cell of each return carried a quarter cell on along
     its beam gets a hit, every cell the beam crosses (sampled every half cell, up to three quarters of a
     cell before its end) a miss; a cell at most one of each per scan (``seen_hit`` / ``seen_miss`` hold
     the last ``scan_id`` that counted it). A beam that crosses a cell where ``occupied`` is nonzero
     counts nothing from there on: its return is that obstacle's, seen from a pose a little off, not
     something behind it. ``touched`` receives the flat indices of the cells hit; returns their number."""
-    rows, cols = open_.shape
+    rows, cols = unknown.shape
     step = 0.5 * res
     n = 0
     for i in range(ex.shape[0]):
@@ -84,14 +84,14 @@ def count_scan(lx, ly, ex, ey, ox, oy, res, open_, occupied, scan_id, seen_hit, 
             if occupied[r, c]:
                 blocked = True
                 break
-            if crossed and open_[r, c] and seen_miss[r, c] != scan_id:
+            if crossed and unknown[r, c] and seen_miss[r, c] != scan_id:
                 seen_miss[r, c] = scan_id
                 misses[r, c] += 1
         if blocked:
             continue
         c = int(math.floor((ex[i] + 0.25 * res * ux - ox) / res))
         r = int(math.floor((ey[i] + 0.25 * res * uy - oy) / res))
-        if 0 <= r < rows and 0 <= c < cols and open_[r, c] and seen_hit[r, c] != scan_id:
+        if 0 <= r < rows and 0 <= c < cols and unknown[r, c] and not occupied[r, c] and seen_hit[r, c] != scan_id:
             seen_hit[r, c] = scan_id
             hits[r, c] += 1
             touched[n] = r * cols + c
@@ -106,6 +106,6 @@ def warm_up() -> None:
     endpoint_distances(np.zeros((1, 3)), np.zeros(1), np.zeros(1), field, np.zeros((3, 3), np.uint8), 0.0, 0.0,
                        0.1, 2.0, out)
     counts = np.zeros((3, 3), np.int32)
-    count_scan(0.05, 0.05, np.array([0.25]), np.array([0.05]), 0.0, 0.0, 0.1, np.ones((3, 3), np.uint8),
-               np.zeros((3, 3), np.uint8), 1,
+    count_scan(0.05, 0.05, np.array([0.25]), np.array([0.05]), 0.0, 0.0, 0.1, np.ones((3, 3), bool),
+               np.zeros((3, 3), bool), 1,
                counts.copy(), counts.copy(), counts.copy(), counts.copy(), np.zeros(1, np.int64))
