@@ -64,8 +64,8 @@ def test_compiled_endpoint_lookup_equals_its_python_body():
 # --- pieces of the filter ------------------------------------------------------------------------------------
 def test_compiled_scan_count_equals_its_python_body():
     rng = np.random.default_rng(1)
-    open_ = (rng.random((40, 50)) < 0.5).astype(np.uint8)
-    occupied = ((rng.random((40, 50)) < 0.02) & (open_ == 0)).astype(np.uint8)
+    open_ = rng.random((40, 50)) < 0.5
+    occupied = (rng.random((40, 50)) < 0.02) & ~open_
     ex, ey = rng.uniform(-0.5, 3.0, 80), rng.uniform(-0.5, 2.5, 80)
     got = []
     for fn in (kernels.count_scan, kernels.count_scan.py_func):
@@ -78,7 +78,7 @@ def test_compiled_scan_count_equals_its_python_body():
     fast, slow = got
     assert fast[0] == slow[0] and all(np.array_equal(a, b) for a, b in zip(fast[1:], slow[1:]))
     hits, misses = fast[4], fast[5]
-    assert hits.max() == misses.max() == 2 and np.all(hits[open_ == 0] == 0) and np.all(misses[open_ == 0] == 0)
+    assert hits.max() == misses.max() == 2 and np.all(hits[~open_] == 0) and np.all(misses[~open_] == 0)
 
 
 def test_motion_model_spreads_with_distance_and_keeps_the_mean():
@@ -399,16 +399,22 @@ def test_returns_behind_a_known_face_are_never_learned():
     assert field.learned == 1 and field.occupied[30, 61]
 
 
+def unknown_beyond(sc: Scenario, x: float, resolution: float) -> OccupancyGrid:
+    """The scenario's map with every obstacle from ``x`` on marked unknown (as MRPB's partially-unknown
+    maps mark the obstacles they leave out); the world keeps them."""
+    full = sc.planner_grid(resolution)
+    data = full.data.copy()
+    far = data[:, int((x - full.origin[0]) / full.resolution):]
+    far[far == OCCUPIED] = UNKNOWN
+    return OccupancyGrid(data, full.resolution, full.origin, source=sc.name)
+
+
 def test_the_localizer_learns_only_while_tracking_on_a_tight_cloud():
     cfg = CFG.localizer
     sc = Scenario.model_validate({"name": "box", "world": {"bounds": [0, 0, 4, 3]},
                                   "robot": {"start": [1.0, 1.5, 0.0]}, "goal": {"pose": [2, 1.5, 0]},
                                   "laser": {"profile": "urg04lx", "noise": 0.01}})
-    full = sc.planner_grid(0.05)
-    data = full.data.copy()
-    far = data[:, int((3.8 - full.origin[0]) / 0.05):]
-    far[far == OCCUPIED] = UNKNOWN                           # the world's wall at x = 4 m, unknown to the map
-    grid = OccupancyGrid(data, 0.05, full.origin, source="box")
+    grid = unknown_beyond(sc, 3.8, 0.05)                     # the world's wall at x = 4 m, unknown to the map
     scanner = Scanner(sc, CFG, seed=3)
     try:
         ranges, lp = scanner.scan((1.0, 1.5, 0.0)), scanner.laser
@@ -438,11 +444,7 @@ def test_a_hall_the_map_leaves_unknown_is_driven_on_what_the_localizer_learns_of
     off; learning what the laser keeps hitting, the localizer follows the hall with the error of odometry
     over the distance driven (no loop closes here)."""
     sc = Scenario.model_validate(HALL)
-    full = sc.planner_grid(CFG.localizer.map_resolution)
-    data = full.data.copy()
-    far = data[:, int((4.0 - full.origin[0]) / full.resolution):]
-    far[far == OCCUPIED] = UNKNOWN
-    grid = OccupancyGrid(data, full.resolution, full.origin, source="hall")
+    grid = unknown_beyond(sc, 4.0, CFG.localizer.map_resolution)
     drive = make_drive(sc, CFG, drift=REALISTIC_DRIFT, seed=0)
     result = {}
     for learn in (False, True):

@@ -120,6 +120,17 @@ def test_returns_on_the_maps_own_walls_are_not_learned_but_those_beside_them_are
     assert far > 30
 
 
+def scan_then_replan(probe, stamp: float):
+    """The wall scan at ``stamp``, then a replan request of that stamp; returns the reply's path. No pose
+    at the scan's stamp is ever published: the request's start (the robot's pose at that stamp) places it."""
+    probe.put(keys.SCAN, LaserScan(stamp=stamp, angle_min=float(ANGLES[0]), angle_increment=np.deg2rad(0.5),
+                                   range_min=RANGE_MIN, range_max=RANGE_MAX, ranges=wall_scan().astype(np.float32)))
+    req = ReplanRequest(stamp=stamp, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
+                        obstacles=np.zeros((0, 2), np.float32))
+    replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=req.encode(), timeout=5.0))
+    return ReplanReply.decode(replies[0].ok.payload.to_bytes()).path
+
+
 def test_the_service_learns_each_scan_at_its_pose_and_replans_around_it(router, probe, tmp_path):
     path = tmp_path / "block.yaml"
     path.write_text(yaml.safe_dump(WORLD))
@@ -134,18 +145,10 @@ def test_the_service_learns_each_scan_at_its_pose_and_replans_around_it(router, 
         deadline = time.monotonic() + 10.0
         stamp = 2.0
         while True:
-            # No pose at the scan's stamp is ever published: the replan request's start (the robot's pose
-            # at that stamp) places it. The scan and the query travel separately: repeat until it landed.
-            probe.put(keys.SCAN, LaserScan(stamp=stamp, angle_min=float(ANGLES[0]), angle_increment=np.deg2rad(0.5),
-                                           range_min=RANGE_MIN, range_max=RANGE_MAX,
-                                           ranges=wall_scan().astype(np.float32)))
-            req = ReplanRequest(stamp=stamp, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
-                                obstacles=np.zeros((0, 2), np.float32))
-            replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=req.encode(),
-                                             timeout=5.0))
-            reply = ReplanReply.decode(replies[0].ok.payload.to_bytes())
-            assert reply.path.ok, svc.log()
-            if max_y_near(reply.path.poses, 6.0) > 4.0:
+            # The scan and the query travel separately: repeat until it landed.
+            path = scan_then_replan(probe, stamp)
+            assert path.ok, svc.log()
+            if max_y_near(path.poses, 6.0) > 4.0:
                 break
             assert time.monotonic() < deadline, svc.log()
             stamp += 0.1
@@ -159,14 +162,9 @@ def test_no_scan_is_learned_while_the_localizer_is_lost(router, probe, tmp_path)
     probe.record(keys.PLAN)
 
     def replan(stamp: float) -> np.ndarray:
-        probe.put(keys.SCAN, LaserScan(stamp=stamp, angle_min=float(ANGLES[0]), angle_increment=np.deg2rad(0.5),
-                                       range_min=RANGE_MIN, range_max=RANGE_MAX, ranges=wall_scan().astype(np.float32)))
-        req = ReplanRequest(stamp=stamp, start=Pose(x=START[0], y=START[1]), goal=Pose(x=GOAL[0], y=GOAL[1]),
-                            obstacles=np.zeros((0, 2), np.float32))
-        replies = list(probe.session.get(probe.keys.key(keys.PLANNER_REPLAN), payload=req.encode(), timeout=5.0))
-        reply = ReplanReply.decode(replies[0].ok.payload.to_bytes())
-        assert reply.path.ok
-        return reply.path.poses
+        path = scan_then_replan(probe, stamp)
+        assert path.ok
+        return path.poses
 
     with ServiceProcess("planner", router.endpoint, "--scenario", str(path),
                         "--set", "planner.learn_from_laser=true", log_dir=tmp_path) as svc:
