@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime as _dt
+import fnmatch
 import json
 import math
 import os
@@ -269,7 +270,7 @@ def picture(path: Path, scen: Scenario, result, metrics: RunMetrics) -> Path | N
                     start=scen.robot.start, goal=scen.goal.pose, goal_tolerance=scen.goal.radius,
                     collisions=np.asarray(result.collision_points) if result.collision_points else None,
                     grid=scen.world_map(), title=title, moving=list(scen.moving),
-                    estimate=np.asarray(result.estimate)[:, 1:3] if result.estimate else None)
+                    estimate=result.estimate)
 
 
 # --- the suite -------------------------------------------------------------------------------------------
@@ -577,8 +578,6 @@ def main(argv: list[str] | None = None) -> int:
         cases = [Case(_with_laser(c.scenario, args.laser, args.noise), c.t_opt, c.group, c.overrides)
                  for c in cases]
     if args.match:
-        import fnmatch
-
         cases = [c for c in cases if any(fnmatch.fnmatchcase(c.scenario.name, g) for g in args.match)]
         if not cases:
             print(f"zenav bench: no case of {' '.join(args.suite)} matches {' or '.join(args.match)}", file=sys.stderr)

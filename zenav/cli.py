@@ -98,7 +98,7 @@ def cmd_up(args: argparse.Namespace) -> int:
                  plan=np.array(result.plan) if result.plan else None, start=scen.robot.start, goal=scen.goal.pose,
                  goal_tolerance=scen.goal.radius, collisions=np.array(result.collision_points),
                  moving=scen.moving, grid=scen.world_map(),
-                 estimate=np.array(result.estimate)[:, 1:3] if result.estimate else None,
+                 estimate=result.estimate,
                  title=f"{scen.name}: {'success' if result.success else result.reason} "
                        f"({result.time:.1f} s, {result.path_length:.1f} m)")
     result.write_json(out / f"{scen.name}-run.json")

@@ -25,9 +25,10 @@ def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajec
              modules: list[str] | None = None, plan: np.ndarray | None = None,
              start: tuple[float, float, float] | None = None, goal: tuple[float, float, float] | None = None,
              goal_tolerance: float = 0.3, collisions: np.ndarray | None = None, robot_radius: float = 0.25,
-             grid=None, title: str = "", moving: list | None = None, estimate: np.ndarray | None = None) -> Path:
+             grid=None, title: str = "", moving: list | None = None, estimate: list | np.ndarray | None = None) -> Path:
     """Write the picture; ``trajectory`` is N x 2+ (x, y, ...), ``modules`` the active module per row,
-    ``estimate`` N x 2+ where the robot believed it was (the localizer's pose), over the true path."""
+    ``estimate`` where the robot believed it was, over the true path: rows (t, x, y, yaw) as
+    ``RunResult.estimate`` holds the localizer's poses (empty or None: not drawn)."""
     fig, ax = plt.subplots(figsize=(8, 6), dpi=110)
     if grid is not None:
         xmin, xmax, ymin, ymax = grid.extent
@@ -70,7 +71,7 @@ def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajec
         ax.add_patch(Circle(tuple(traj[-1, :2]), robot_radius, fc="none", ec="k", lw=1.0))
     if estimate is not None and len(estimate):
         est = np.asarray(estimate)
-        ax.plot(est[:, 0], est[:, 1], ls=":", lw=1.0, color="k", label="localizer's estimate")
+        ax.plot(est[:, 1], est[:, 2], ls=":", lw=1.0, color="k", label="localizer's estimate")
     if start is not None:
         ax.plot(start[0], start[1], marker="o", ms=8, color="#2ca02c", mec="k", ls="none", label="start")
     if goal is not None:
