@@ -179,6 +179,53 @@ def test_k2_prefers_straight_ahead():
     assert abs(res.theta) < math.radians(15), math.degrees(res.theta)
 
 
+def u_trap(mouth=0.23, depth=2.0, half_width=1.7):
+    """Fig. 7b as the robot meets it: a U open toward the robot, its mouth ``mouth`` ahead, nothing else."""
+    back = mouth + depth
+    return np.vstack((wall(mouth, half_width, back, half_width), wall(back, half_width, back, -half_width),
+                      wall(back, -half_width, mouth, -half_width)))
+
+
+def test_fstm_places_the_subgoal_outside_a_u_trap_beside_the_robot():
+    """Fig. 7b ("FSTM places subgoals outside of these obstacles"): the trap is one cluster spanning the
+    robot's front; the open region round it starts just behind the lateral axis, so FSTM offers its
+    sides on the axis, abeam the arms' ends and a clearance from them, and the robot turns out of the
+    trap instead of a PRM detour. Without the side on the axis there is no candidate at all."""
+    pts = u_trap()
+    res = free_space_tracking(pts, 0.0, None, B, ROBOT, CELL)
+    assert res.clusters == 1 and res.feasible
+    side = PREFERRED + B.min_margin
+    for g in res.gaps:                                             # both sides, on the lateral axis
+        assert abs(abs(g[2]) - math.pi / 2) < 1e-9
+        assert math.hypot(0.23 - g[0], 1.7 - abs(g[1])) == pytest.approx(side)
+    assert len(res.gaps) == 2
+    assert res.subgoal[0] < 0.23                                   # the robot's target is outside the mouth
+    assert clearance_of(res.path, pts) >= MINIMUM - SLACK
+    # the arms' ends beside or behind the axis: no such side (a dead end, PRM's case, stays one)
+    assert not free_space_tracking(u_trap(mouth=-0.1), 0.0, None, B, ROBOT, CELL).feasible
+
+
+def test_fstm_hands_back_to_gtm_only_when_the_path_is_clear_fstm_release_beyond_the_trigger():
+    """A wall across the path 1.9 m from the robot's edge starts FSTM; the robot turns aside and the
+    wall is then 2.4 m from its edge along the path: beyond the trigger but within fstm_release of it,
+    so FSTM keeps driving (with fstm_release 0 GTM takes over and turns back into it); farther than
+    front_trigger + fstm_release, GTM resumes."""
+    def run(release):
+        cfg = CFG.model_copy(update={"behavior": B.model_copy(update={"fstm_release": release})})
+        core = BehaviorCore(cfg)
+        core.set_goal((8.0, 0.0, 0.0), 0.3, "g")
+        across = lambda edge: wall(edge + ROBOT.radius, -2.5, edge + ROBOT.radius, 0.5)
+        ds = steps(core, (0.0, 0.0, 0.0), across(1.9), B.hysteresis_cycles)
+        assert ds[-1].module == Module.FSTM
+        later = steps(core, (0.0, 0.0, 0.0), across(2.4), 2 * B.hysteresis_cycles, t0=1.0)
+        gone = steps(core, (0.0, 0.0, 0.0), across(B.front_trigger + B.fstm_release + 0.2),
+                     2 * B.hysteresis_cycles, t0=2.0)
+        return later[-1].module, gone[-1].module
+    assert B.fstm_release >= 0.6
+    assert run(B.fstm_release) == (Module.FSTM, Module.GTM)
+    assert run(0.0)[0] == Module.GTM
+
+
 def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):
     """Each compiled kernel's reference is its own source run by Python (``py_func``); FSTM and GTM with
     every kernel interpreted choose the same gaps and paths as compiled, on random clutter."""

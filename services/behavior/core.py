@@ -131,9 +131,12 @@ class BehaviorCore(GoalHolder):
         """GTM's path check, FSTM and CFM, the progress monitor: the guards' inputs."""
         to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
         tracker = self._tracker(pose)
-        gtm = goal_tracking(tracker, pose, pts, self.b, self.robot)
+        # while FSTM drives round an obstacle on the path, the path must be clear fstm_release farther to
+        # hand back to GTM (a hysteresis in distance: else a wall just beyond the trigger ends each detour)
+        horizon = self.b.front_trigger + (self.b.fstm_release if self.module == Module.FSTM else 0.0)
+        gtm = goal_tracking(tracker, pose, pts, self.b, self.robot, horizon)
         # the paper's trigger, "closer than 2 m from the robot": our reading is from the robot's edge
-        near = self.b.front_trigger + self.robot.radius         # the same, from the robot's centre
+        near = horizon + self.robot.radius                      # the same, from the robot's centre
         ahead = self.b.trigger_on_front and front < self.b.front_trigger
         triggered = (gtm.blocked and gtm.blocked_at < near) or ahead
         fstm: FstmResult | None = None

@@ -138,6 +138,7 @@ class BehaviorConfig(_Section):
     controller: Literal["kang2008", "dwa", "vff", "vfh", "eband"]
     lookahead: float = Pos
     front_trigger: float = Pos
+    fstm_release: float = NonNeg
     front_width: float = Pos
     stop_distance: float = NonNeg
     slow_distance: float = Pos

@@ -198,13 +198,18 @@ def _c_array(points: np.ndarray) -> np.ndarray:
 
 
 def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
-                  cfg: BehaviorConfig, robot: RobotConfig) -> GtmResult:
+                  cfg: BehaviorConfig, robot: RobotConfig, horizon: float | None = None) -> GtmResult:
+    """GTM's target and path check; ``horizon`` (m, default ``front_trigger``) is how far along the path
+    and from the robot the check reaches (longer while FSTM drives: ``behavior.fstm_release``)."""
+    horizon = cfg.front_trigger if horizon is None else horizon
     s, offset = tracker.project((pose[0], pose[1]))
-    far = min(s + cfg.front_trigger, tracker.length)
+    far = min(s + horizon, tracker.length)
     ahead = min(s + cfg.lookahead, tracker.length)
     target = _point_to_base(tracker.point_at(ahead), pose)
     far_pt = _point_to_base(tracker.point_at(far), pose)
-    # the robot, the chord to the lookahead point, then the path on to front_trigger: the rows of
+    goal_pt = far_pt if horizon == cfg.front_trigger else \
+        _point_to_base(tracker.point_at(min(s + cfg.front_trigger, tracker.length)), pose)
+    # the robot, the chord to the lookahead point, then the path on to the horizon: the rows of
     # vstack(([0, 0], target, to_base(tracker.between(ahead, far)))), whose first and last rows are
     # target and far_pt again (the same arithmetic), built without recomputing them
     rows = [(0.0, 0.0), target]
@@ -218,29 +223,29 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
     _, minimum = clearances(cfg, robot)
     # the nearest point closer than the minimum clearance to the check path (a point already closer than
     # that to the robot only counts if the path brings the robot nearer to it), among
-    # those within front_trigger (+ the clearance) of the robot; compiled (kernels.blocked_at)
+    # those within the horizon (+ the clearance) of the robot; compiled (kernels.blocked_at)
     pts = _c_array(points)
-    blocked_at = kernels.blocked_at(pts, check, float(minimum), float(cfg.front_trigger)) \
-        if len(points) else math.inf
+    blocked_at = kernels.blocked_at(pts, check, float(minimum), float(horizon)) if len(points) else math.inf
     shift = 0.0
     if blocked_at < math.inf and cfg.path_shift > 0.0:
-        check, shift = _shifted_clear(tracker, s, pose, pts, check, float(minimum), cfg)
+        check, shift = _shifted_clear(tracker, s, pose, pts, check, float(minimum), float(horizon), cfg)
         if shift != 0.0:
             target, blocked_at = check[1].copy(), math.inf
-    return GtmResult(target=target, goal_direction=math.atan2(far_pt[1], far_pt[0]), check_path=check,
+    return GtmResult(target=target, goal_direction=math.atan2(goal_pt[1], goal_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
                      distance_left=tracker.length - s + offset, shift=shift)
 
 
 def _shifted_clear(tracker: PlanTracker, s: float, pose: tuple[float, float, float], points: np.ndarray,
-                   check: np.ndarray, minimum: float, cfg: BehaviorConfig) -> tuple[np.ndarray, float]:
+                   check: np.ndarray, minimum: float, horizon: float, cfg: BehaviorConfig
+                   ) -> tuple[np.ndarray, float]:
     """The check path moved across the path (its normal at the robot's projection), the robot's own end
     kept, by the least of ``path_shift`` / ``PATH_SHIFT_STEPS`` steps up to ``path_shift`` either way that
     clears it, and that offset (m, + to the left); (check, 0.0) when none does. The plan is in the map
     frame and the points in the robot's: a pose some centimetres off moves a door the path runs through
     by as much against it, and the path then clips a jamb it clears."""
     # a shift of o moves the path by |o|: a point closer than minimum - path_shift blocks every one
-    if kernels.blocked_at(points, check, minimum - cfg.path_shift, float(cfg.front_trigger)) < math.inf:
+    if kernels.blocked_at(points, check, minimum - cfg.path_shift, horizon) < math.inf:
         return check, 0.0
     a, b = tracker.point_at(s), tracker.point_at(s + PATH_SHIFT_TANGENT)
     d = b - a
@@ -255,6 +260,6 @@ def _shifted_clear(tracker: PlanTracker, s: float, pose: tuple[float, float, flo
             o = sign * cfg.path_shift * k / PATH_SHIFT_STEPS
             moved = check.copy()
             moved[1:] += o * normal
-            if kernels.blocked_at(points, moved, minimum, float(cfg.front_trigger)) == math.inf:
+            if kernels.blocked_at(points, moved, minimum, horizon) == math.inf:
                 return moved, o
     return check, 0.0

@@ -78,6 +78,24 @@ def nearest_ahead(points):
     return math.sqrt(best)
 
 
+@njit(cache=True, inline="always")
+def _side(out, k, ex, ey, r, b, side, turn):
+    """One side of an open region: the point at range ``r`` and bearing ``b``, a clearance ``side``
+    inside the region's edge point (ex, ey). Where that lies behind the robot's lateral axis but the edge
+    is in front (``turn`` +1: the region opens counter-clockwise from the edge, to the left; -1: to the
+    right), the side is offered on the axis instead, abeam the edge and ``side`` from it (the paper's
+    candidates lie in 0..180 deg). Returns the next free row of ``out``."""
+    x, y = r * math.cos(b), r * math.sin(b)
+    if x >= 0.0 or ex <= 0.0:
+        out[k, 0], out[k, 1] = x, y
+        return k + 1
+    along = turn * ey - math.sqrt(max(0.0, side * side - ex * ex))
+    if along <= EPS:
+        return k
+    out[k, 0], out[k, 1] = 0.0, turn * along
+    return k + 1
+
+
 @njit(cache=True)
 def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distance, wide_gap, side):
     """``fstm.find_gaps`` up to the bearings of the gap positions: walking the histogram's points CCW,
@@ -116,9 +134,8 @@ def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distan
                 k += 1
             continue
         b0 = bearing[i]
-        out[k, 0], out[k, 1] = rp * math.cos(b0 + lo), rp * math.sin(b0 + lo)
-        out[k + 1, 0], out[k + 1, 1] = rq * math.cos(b0 + hi), rq * math.sin(b0 + hi)
-        k += 2
+        k = _side(out, k, px[i], py[i], rp, b0 + lo, side, 1.0)
+        k = _side(out, k, px[j], py[j], rq, b0 + hi, side, -1.0)
         g = np.fmod(theta_goal - b0 + two_pi * 2, two_pi)
         if lo < g < hi:
             r = min(rp, rq)
