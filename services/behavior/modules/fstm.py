@@ -16,7 +16,9 @@ deg``, so the paper's ``|theta_i - 90|`` is ``|theta_base_i|`` here):
    Its robot-centred position G_i = (x_i, y_i, theta_i) (Eq. 1) is the middle of ``p``-``q``. A gap wider
    than ``wide_gap`` (or spanning half a turn) is an open region rather than a passage: it offers its
    two sides (a preferred clearance inside ``p`` and inside ``q``) and, if the goal direction lies within
-   it, the goal direction. Only gaps in front (``|theta_i| <= 90 deg``, the paper's 0..180) are candidates.
+   it, the goal direction. Only gaps in front (``|theta_i| <= 90 deg``, the paper's 0..180) are candidates;
+   a side that falls just behind the lateral axis while its edge is in front is offered on the axis,
+   abeam the edge (ours: a U-trap spanning the robot's front, Fig. 7b, leaves no other way out).
 4. **Cost and choice** (Eqs. 2, 3): ``f = k1 |theta_g - theta_i| + k2 |theta_i| + k3 |theta_i - theta_prev|``
    in radians (all three terms share the unit, so the argmin is the paper's); ``theta_g`` is the bearing
    of the global path point ``front_trigger`` ahead and ``theta_prev`` the direction chosen last cycle
