@@ -256,21 +256,15 @@ def _robot_radius(stack, scen: Scenario) -> float:
 
 def picture(path: Path, scen: Scenario, result, metrics: RunMetrics) -> Path | None:
     """The Fig. 7-style picture of a run (None when the run has no trajectory)."""
-    from .plot import plot_run
+    from .plot import plot_scenario_run
 
     if result is None or not result.trajectory:
         return None
-    traj = np.asarray(result.trajectory)
     verdict = "success" if metrics.success else ("COLLISION" if metrics.collision else
                                                  ("timeout" if metrics.timeout else "failed"))
     title = (f"{scen.name} [{metrics.controller}, seed {metrics.seed}]: {verdict}, {metrics.time:.1f} s, "
              f"{metrics.path_length:.1f} m, min clearance {metrics.min_clearance:.2f} m")
-    return plot_run(path, boxes=scen.boxes(), circles=scen.circles(), trajectory=traj[:, 1:3],
-                    modules=result.modules, plan=np.asarray(result.plan) if result.plan else None,
-                    start=scen.robot.start, goal=scen.goal.pose, goal_tolerance=scen.goal.radius,
-                    collisions=np.asarray(result.collision_points) if result.collision_points else None,
-                    grid=scen.world_map(), title=title, moving=list(scen.moving),
-                    estimate=result.estimate)
+    return plot_scenario_run(path, scen, result, title)
 
 
 # --- the suite -------------------------------------------------------------------------------------------

@@ -28,7 +28,7 @@ def up_options(args: argparse.Namespace, log_dir: Path, ros2_args: list[str] | N
 
 def cmd_up(args: argparse.Namespace) -> int:
     from navlib import scenario as scenario_mod
-    from zenav.plot import plot_run
+    from zenav.plot import plot_scenario_run
     from zenav.run import StackError, run_scenario
 
     try:
@@ -93,14 +93,8 @@ def cmd_up(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     png = out / f"{scen.name}-trajectory.png"
     if result.trajectory:
-        traj = np.array(result.trajectory)
-        plot_run(png, boxes=scen.boxes(), circles=scen.circles(), trajectory=traj[:, 1:3], modules=result.modules,
-                 plan=np.array(result.plan) if result.plan else None, start=scen.robot.start, goal=scen.goal.pose,
-                 goal_tolerance=scen.goal.radius, collisions=np.array(result.collision_points),
-                 moving=scen.moving, grid=scen.world_map(),
-                 estimate=result.estimate,
-                 title=f"{scen.name}: {'success' if result.success else result.reason} "
-                       f"({result.time:.1f} s, {result.path_length:.1f} m)")
+        plot_scenario_run(png, scen, result, f"{scen.name}: {'success' if result.success else result.reason} "
+                                             f"({result.time:.1f} s, {result.path_length:.1f} m)")
     result.write_json(out / f"{scen.name}-run.json")
     verdict = "SUCCEEDED" if result.success else "FAILED"
     print(f"{verdict}: {result.reason}")

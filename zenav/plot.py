@@ -21,6 +21,17 @@ MODULE_COLOURS = {
 }
 
 
+def plot_scenario_run(path: str | Path, scen, result, title: str) -> Path:
+    """``plot_run`` for a run of scenario ``scen`` (navlib.scenario.Scenario) with its ``RunResult``:
+    the world, the plan, the moving obstacles, the path by module and the localizer's estimate."""
+    return plot_run(path, boxes=scen.boxes(), circles=scen.circles(),
+                    trajectory=np.asarray(result.trajectory)[:, 1:3], modules=result.modules,
+                    plan=np.asarray(result.plan) if result.plan else None, start=scen.robot.start,
+                    goal=scen.goal.pose, goal_tolerance=scen.goal.radius,
+                    collisions=np.asarray(result.collision_points) if result.collision_points else None,
+                    grid=scen.world_map(), title=title, moving=list(scen.moving), estimate=result.estimate)
+
+
 def plot_run(path: str | Path, *, boxes: np.ndarray, circles: np.ndarray, trajectory: np.ndarray,
              modules: list[str] | None = None, plan: np.ndarray | None = None,
              start: tuple[float, float, float] | None = None, goal: tuple[float, float, float] | None = None,
