@@ -48,8 +48,12 @@ def trap(sc, result) -> str:
     ys = [p[1] for w in walls for p in (w.start, w.end)]
     traj = np.asarray(result.trajectory)
     inside = (traj[:, 1] > min(xs)) & (traj[:, 1] < max(xs)) & (traj[:, 2] > min(ys)) & (traj[:, 2] < max(ys))
+    # how far the centre came past the mouth (the arms' open ends, x = min(xs)) between the arms
+    between = (traj[:, 1] < max(xs)) & (traj[:, 2] > min(ys)) & (traj[:, 2] < max(ys))
+    past = float(traj[between, 1].max() - min(xs)) if between.any() else -math.inf
     first = next((m for m in result.modules if m not in ("GTM", "IDLE")), "none")
-    return f"entered the trap: {'YES' if inside.any() else 'no'}; first module after GTM: {first}"
+    return (f"entered the trap: {'YES' if inside.any() else 'no'} (centre {past:+.3f} m past the mouth); "
+            f"first module after GTM: {first}")
 
 
 def shortest(sc, cfg) -> float:
