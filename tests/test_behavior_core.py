@@ -203,6 +203,19 @@ def test_fstm_places_the_subgoal_outside_a_u_trap_beside_the_robot():
     assert clearance_of(res.path, pts) >= MINIMUM - SLACK
     # the arms' ends beside or behind the axis: no such side (a dead end, PRM's case, stays one)
     assert not free_space_tracking(u_trap(mouth=-0.1), 0.0, None, B, ROBOT, CELL).feasible
+    assert not free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, on_axis=False).feasible
+
+
+def test_a_waiting_robot_takes_no_side_on_the_lateral_axis():
+    """WM waits until the obstacle moves: standing, the local map forgets what the laser does not see
+    (local_map.memory), so a wall across the front ends where the field of view does, not where the
+    wall does. The side on the axis that FSTM offers at 7b's trap is not taken to leave WM."""
+    core = BehaviorCore(CFG, replanner=FakePlanner(None))
+    core.set_goal((2.0, 5.0, 0.0), 0.3, "g")
+    pose = (2.0, 1.0, math.pi / 2)
+    assert run_into_dead_end(core, pose)[-1].module == Module.WM
+    ds = steps(core, pose, u_trap(), 3 * B.hysteresis_cycles, t0=5.0)
+    assert all(d.module == Module.WM for d in ds)
 
 
 def test_fstm_hands_back_to_gtm_only_when_the_path_is_clear_fstm_release_beyond_the_trigger():

@@ -142,8 +142,10 @@ class BehaviorCore(GoalHolder):
         fstm: FstmResult | None = None
         cfm: CfmResult | None = None
         if triggered or self.module in (Module.FSTM, Module.CFM):
+            # no side on the lateral axis while waiting: after local_map.memory seconds standing, what the
+            # laser does not see has faded and the "edge" there is the field of view's (paper_d_dynamic)
             fstm = free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
-                                       resolution)
+                                       resolution, on_axis=self.module != Module.WM)
         release = self.b.cfm_release if self.module == Module.CFM else 0.0    # CFM's hysteresis
         # CFM along FSTM's path (the paper's CFM), reading the robot's station only (an FSTM subgoal round an
         # obstacle would draw it into side passages: BARN train world 181); on a clear path along the plan's

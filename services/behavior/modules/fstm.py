@@ -18,7 +18,9 @@ deg``, so the paper's ``|theta_i - 90|`` is ``|theta_base_i|`` here):
    two sides (a preferred clearance inside ``p`` and inside ``q``) and, if the goal direction lies within
    it, the goal direction. Only gaps in front (``|theta_i| <= 90 deg``, the paper's 0..180) are candidates;
    a side that falls just behind the lateral axis while its edge is in front is offered on the axis,
-   abeam the edge (ours: a U-trap spanning the robot's front, Fig. 7b, leaves no other way out).
+   abeam the edge (ours: a U-trap spanning the robot's front, Fig. 7b, leaves no other way out), except
+   while the robot waits (WM): there the edge is often where the points out of the laser's view
+   faded from the local map, not an obstacle's end.
 4. **Cost and choice** (Eqs. 2, 3): ``f = k1 |theta_g - theta_i| + k2 |theta_i| + k3 |theta_i - theta_prev|``
    in radians (all three terms share the unit, so the argmin is the paper's); ``theta_g`` is the bearing
    of the global path point ``front_trigger`` ahead and ``theta_prev`` the direction chosen last cycle
@@ -85,15 +87,16 @@ def distance_histogram(pset: PointSet, cfg: BehaviorConfig, point_radius: float)
     return Histogram(x=pset.x[keep], y=pset.y[keep], bearing=bearing, rng=pset.r[keep], bins=occupied)
 
 
-def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: RobotConfig
+def find_gaps(hist: Histogram, theta_goal: float, cfg: BehaviorConfig, robot: RobotConfig, on_axis: bool = True
               ) -> tuple[np.ndarray, int]:
-    """Candidate gap positions (x, y, theta) in front of the robot, and the number of clusters."""
+    """Candidate gap positions (x, y, theta) in front of the robot, and the number of clusters;
+    ``on_axis``: offer an open region's side that lies just behind the lateral axis on it (step 3)."""
     if len(hist.x) == 0:
         return np.empty((0, 3)), 0
     preferred, _ = clearances(cfg, robot)
     gaps, breaks = kernels.gap_positions(
         hist.x, hist.y, hist.bearing, hist.rng, hist.bins, int(cfg.histogram_bins), float(theta_goal),
-        float(cluster_distance(cfg, robot)), float(cfg.wide_gap), float(preferred + cfg.min_margin))
+        float(cluster_distance(cfg, robot)), float(cfg.wide_gap), float(preferred + cfg.min_margin), bool(on_axis))
     return gaps, max(1, breaks)
 
 
@@ -149,12 +152,13 @@ def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotCon
 
 
 def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float | None,
-                        cfg: BehaviorConfig, robot: RobotConfig, point_radius: float) -> FstmResult:
+                        cfg: BehaviorConfig, robot: RobotConfig, point_radius: float, on_axis: bool = True
+                        ) -> FstmResult:
     """Steps 1-5 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
-    is the local map's cell size (m)."""
+    is the local map's cell size (m); ``on_axis``: see :func:`find_gaps`."""
     pset = PointSet(points)
     hist = distance_histogram(pset, cfg, point_radius)
-    gaps, clusters = find_gaps(hist, theta_goal, cfg, robot)
+    gaps, clusters = find_gaps(hist, theta_goal, cfg, robot, on_axis)
     costs = gap_costs(gaps[:, 2], theta_goal, theta_prev, cfg) if len(gaps) else np.empty(0)
     result = FstmResult(gaps=gaps, costs=costs, clusters=clusters)
     for i in np.argsort(costs, kind="stable"):

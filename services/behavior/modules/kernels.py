@@ -79,14 +79,14 @@ def nearest_ahead(points):
 
 
 @njit(cache=True, inline="always")
-def _side(out, k, ex, ey, r, b, side, turn):
+def _side(out, k, ex, ey, r, b, side, turn, on_axis):
     """One side of an open region: the point at range ``r`` and bearing ``b``, a clearance ``side``
     inside the region's edge point (ex, ey). Where that lies behind the robot's lateral axis but the edge
     is in front (``turn`` +1: the region opens counter-clockwise from the edge, to the left; -1: to the
     right), the side is offered on the axis instead, abeam the edge and ``side`` from it (the paper's
-    candidates lie in 0..180 deg). Returns the next free row of ``out``."""
+    candidates lie in 0..180 deg) if ``on_axis``. Returns the next free row of ``out``."""
     x, y = r * math.cos(b), r * math.sin(b)
-    if x >= 0.0 or ex <= 0.0:
+    if x >= 0.0 or ex <= 0.0 or not on_axis:
         out[k, 0], out[k, 1] = x, y
         return k + 1
     along = turn * ey - math.sqrt(max(0.0, side * side - ex * ex))
@@ -97,11 +97,12 @@ def _side(out, k, ex, ey, r, b, side, turn):
 
 
 @njit(cache=True)
-def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distance, wide_gap, side):
+def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distance, wide_gap, side, on_axis):
     """``fstm.find_gaps`` up to the bearings of the gap positions: walking the histogram's points CCW,
     a break (gap) where neighbours are ``cluster_distance`` apart or half a turn of free bearings lies
     between them; a gap up to ``wide_gap`` offers its middle, a wider or open one its two sides (``side``
-    inside each edge) and the goal direction if it lies within. Returns (the positions in front,
+    inside each edge; with ``on_axis``, a side just behind the lateral axis on it: ``_side``) and the
+    goal direction if it lies within. Returns (the positions in front,
     |bearing| <= 90 deg, as K x 3 (x, y, bearing), breaks)."""
     m = len(px)
     two_pi = 2.0 * math.pi
@@ -134,8 +135,8 @@ def gap_positions(px, py, bearing, rng, bins, n_bins, theta_goal, cluster_distan
                 k += 1
             continue
         b0 = bearing[i]
-        k = _side(out, k, px[i], py[i], rp, b0 + lo, side, 1.0)
-        k = _side(out, k, px[j], py[j], rq, b0 + hi, side, -1.0)
+        k = _side(out, k, px[i], py[i], rp, b0 + lo, side, 1.0, on_axis)
+        k = _side(out, k, px[j], py[j], rq, b0 + hi, side, -1.0, on_axis)
         g = np.fmod(theta_goal - b0 + two_pi * 2, two_pi)
         if lo < g < hi:
             r = min(rp, rq)
@@ -541,7 +542,7 @@ def warm_up() -> None:
     r = np.hypot(x, y)
     bins, keep, b = nearest_per_bin(x, y, r, 3.0, 0.05, 360)
     nearest_ahead(finite_rows(xy))
-    gap_positions(x[keep], y[keep], b, r[keep], bins, 360, 0.0, 0.55, 1.2, 0.37)
+    gap_positions(x[keep], y[keep], b, r[keep], bins, 360, 0.0, 0.55, 1.2, 0.37, True)
     adjust_path(2.0, 0.0, x, y, r, 0.35, 0.27, 0.25, 0.5, 0.55, 12)
     polyline_blocks(x, y, r, np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27)
     blocked_at(finite_rows(xy), np.array([[0.0, 0.0], [2.0, 0.0]]), 0.27, 2.0)
