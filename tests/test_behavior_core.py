@@ -218,25 +218,27 @@ def test_a_waiting_robot_takes_no_side_on_the_lateral_axis():
     assert all(d.module == Module.WM for d in ds)
 
 
-def test_fstm_hands_back_to_gtm_only_when_the_path_is_clear_fstm_release_beyond_the_trigger():
-    """A wall across the path 1.9 m from the robot's edge starts FSTM; the robot turns aside and the
-    wall is then 2.4 m from its edge along the path: beyond the trigger but within fstm_release of it,
-    so FSTM keeps driving (with fstm_release 0 GTM takes over and turns back into it); farther than
-    front_trigger + fstm_release, GTM resumes."""
-    def run(release):
+def test_fstm_stepping_aside_hands_back_to_gtm_only_when_the_path_is_clear_fstm_release_beyond():
+    """7b: FSTM steps out of the trap onto the lateral axis; the trap's wall is then 2.4 m from the robot's
+    edge along the path: beyond the trigger but within fstm_release of it, so FSTM keeps driving (with
+    fstm_release 0 GTM takes over and turns back into it); farther than front_trigger + fstm_release, GTM
+    resumes. A detour through an ordinary gap hands back at the trigger's distance, as before."""
+    across = lambda edge: wall(edge + ROBOT.radius, -2.5, edge + ROBOT.radius, 0.5)
+
+    def run(release, first):
         cfg = CFG.model_copy(update={"behavior": B.model_copy(update={"fstm_release": release})})
         core = BehaviorCore(cfg)
         core.set_goal((8.0, 0.0, 0.0), 0.3, "g")
-        across = lambda edge: wall(edge + ROBOT.radius, -2.5, edge + ROBOT.radius, 0.5)
-        ds = steps(core, (0.0, 0.0, 0.0), across(1.9), B.hysteresis_cycles)
+        ds = steps(core, (0.0, 0.0, 0.0), first, B.hysteresis_cycles)
         assert ds[-1].module == Module.FSTM
         later = steps(core, (0.0, 0.0, 0.0), across(2.4), 2 * B.hysteresis_cycles, t0=1.0)
         gone = steps(core, (0.0, 0.0, 0.0), across(B.front_trigger + B.fstm_release + 0.2),
                      2 * B.hysteresis_cycles, t0=2.0)
         return later[-1].module, gone[-1].module
     assert B.fstm_release >= 0.6
-    assert run(B.fstm_release) == (Module.FSTM, Module.GTM)
-    assert run(0.0)[0] == Module.GTM
+    assert run(B.fstm_release, u_trap()) == (Module.FSTM, Module.GTM)
+    assert run(0.0, u_trap())[0] == Module.GTM
+    assert run(B.fstm_release, across(1.9))[0] == Module.GTM
 
 
 def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):

@@ -86,6 +86,7 @@ class BehaviorCore(GoalHolder):
         self._theta_prev_map: float | None = None     # FSTM's theta_{t-1}, map frame (survives turning)
         self._succeeded = False
         self._replan_failed = False
+        self._aside = False                           # FSTM chose a side on the lateral axis this episode
         self._last_replan = -math.inf
         self._wait: WaitState | None = None
         self._replan_reason = ""
@@ -111,6 +112,10 @@ class BehaviorCore(GoalHolder):
             return done
         gtm, fstm, cfm, obs, why = self._observe(stamp, pose, pts, resolution, front)
         event, reason, gtm = self._select(stamp, pose, pts, obs, why, gtm)
+        # FSTM stepping aside onto the lateral axis (out of a trap) holds the longer release horizon until
+        # another module takes over
+        self._aside = self.module == Module.FSTM and (self._aside or (
+            fstm is not None and fstm.feasible and abs(fstm.gaps[fstm.chosen, 0]) == 0.0))
         return self._command(stamp, pose, pts, gtm, fstm, cfm, front, previous, event, reason)
 
     def _terminal(self, previous: Module, front: float, pose) -> Decision | None:
@@ -133,7 +138,8 @@ class BehaviorCore(GoalHolder):
         tracker = self._tracker(pose)
         # while FSTM drives round an obstacle on the path, the path must be clear fstm_release farther to
         # hand back to GTM (a hysteresis in distance: else a wall just beyond the trigger ends each detour)
-        horizon = self.b.front_trigger + (self.b.fstm_release if self.module == Module.FSTM else 0.0)
+        aside = self.module == Module.FSTM and self._aside
+        horizon = self.b.front_trigger + (self.b.fstm_release if aside else 0.0)
         gtm = goal_tracking(tracker, pose, pts, self.b, self.robot, horizon)
         # the paper's trigger, "closer than 2 m from the robot": our reading is from the robot's edge
         near = horizon + self.robot.radius                      # the same, from the robot's centre
