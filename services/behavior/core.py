@@ -136,8 +136,9 @@ class BehaviorCore(GoalHolder):
         """GTM's path check, FSTM and CFM, the progress monitor: the guards' inputs."""
         to_goal = math.hypot(self.goal[0] - pose[0], self.goal[1] - pose[1])
         tracker = self._tracker(pose)
-        # while FSTM drives round an obstacle on the path, the path must be clear fstm_release farther to
-        # hand back to GTM (a hysteresis in distance: else a wall just beyond the trigger ends each detour)
+        # while FSTM steps aside out of a trap (a side on its lateral axis), the path must be clear
+        # fstm_release farther to hand back to GTM (a hysteresis in distance: else the trap's wall just
+        # beyond the trigger ends each step aside and GTM turns the robot back into it)
         aside = self.module == Module.FSTM and self._aside
         horizon = self.b.front_trigger + (self.b.fstm_release if aside else 0.0)
         gtm = goal_tracking(tracker, pose, pts, self.b, self.robot, horizon)

@@ -64,8 +64,8 @@ behavior:
   lookahead: 0.8              # m along the global path for GTM's target point (1.6 s at full speed)
   front_trigger: 2.0          # m from the robot's edge; an obstacle on the path closer starts FSTM (paper: 2 m);
                               #   also the horizon of the path check and of FSTM's goal direction
-  fstm_release: 1.0           # m; ours: while FSTM drives, GTM takes over only when the path is clear this much
-                              #   beyond front_trigger (hysteresis: 7b's trap wall 2.2 m ahead ended detours)
+  fstm_release: 1.0           # m; ours: while FSTM steps aside onto its lateral axis (out of a trap), GTM takes over
+                              #   only on a path clear this much beyond front_trigger (7b's wall 2.2 m ahead)
   front_width: 0.5            # m; width of the strip ahead whose nearest point is the "front distance"
                               #   (the robot's diameter: what it sweeps driving straight)
   stop_distance: 0.05         # m between the robot's edge and the obstacle ahead: v = 0 here

@@ -200,7 +200,7 @@ def _c_array(points: np.ndarray) -> np.ndarray:
 def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points: np.ndarray,
                   cfg: BehaviorConfig, robot: RobotConfig, horizon: float | None = None) -> GtmResult:
     """GTM's target and path check; ``horizon`` (m, default ``front_trigger``) is how far along the path
-    and from the robot the check reaches (longer while FSTM drives: ``behavior.fstm_release``)."""
+    and from the robot the check reaches (longer while FSTM steps aside: ``behavior.fstm_release``)."""
     horizon = cfg.front_trigger if horizon is None else horizon
     s, offset = tracker.project((pose[0], pose[1]))
     far = min(s + horizon, tracker.length)
