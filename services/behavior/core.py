@@ -114,8 +114,7 @@ class BehaviorCore(GoalHolder):
         event, reason, gtm = self._select(stamp, pose, pts, obs, why, gtm)
         # FSTM stepping aside onto the lateral axis (out of a trap) holds the longer release horizon until
         # another module takes over
-        self._aside = self.module == Module.FSTM and (self._aside or (
-            fstm is not None and fstm.feasible and abs(fstm.gaps[fstm.chosen, 0]) == 0.0))
+        self._aside = self.module == Module.FSTM and (self._aside or (fstm is not None and fstm.aside))
         return self._command(stamp, pose, pts, gtm, fstm, cfm, front, previous, event, reason)
 
     def _terminal(self, previous: Module, front: float, pose) -> Decision | None:

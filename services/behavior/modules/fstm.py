@@ -76,6 +76,12 @@ class FstmResult:
     def feasible(self) -> bool:
         return self.chosen >= 0
 
+    @property
+    def aside(self) -> bool:
+        """The chosen candidate is an open region's side put on the lateral axis (step 3; ``kernels._side``
+        writes it at x = 0 exactly, which no other candidate in front has)."""
+        return self.feasible and float(self.gaps[self.chosen, 0]) == 0.0
+
 
 def distance_histogram(pset: PointSet, cfg: BehaviorConfig, point_radius: float) -> Histogram:
     """Nearest point per bearing bin among the points within ``gap_range``. Each point covers the bins of
