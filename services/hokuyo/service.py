@@ -21,6 +21,8 @@ from services.runtime import Node, run_service, service_parser
 from .driver import DeviceInfo, HokuyoDriver, Scan
 
 STATS_PERIOD = 10.0     # s between log lines with the driver's counters
+CLOSE_WAIT = 1.0        # s close() waits for the session thread's QT (its reads return every 0.1 s): well
+                        #   inside the runtime's SHUTDOWN_GRACE, so the session and the node still close
 
 
 def parse_mount(text: str) -> Pose:
@@ -66,9 +68,12 @@ class HokuyoService:
             self.node.log.info("laser: %s", ", ".join(f"{k} {v}" for k, v in sorted(stats.items())))
 
     def close(self) -> None:
-        """Stop the session thread; it sends QT and closes the port."""
+        """Stop the session thread; it sends QT and closes the port. A thread still busy after
+        ``CLOSE_WAIT`` (a write to a wedged port) is left to die with the process (it is a daemon)."""
         self._stop = True
-        self._thread.join(3.0)
+        self._thread.join(CLOSE_WAIT)
+        if self._thread.is_alive():
+            self.node.log.warning("laser session still busy after %.1f s; leaving it", CLOSE_WAIT)
 
 
 def main(argv: list[str] | None = None) -> int:
