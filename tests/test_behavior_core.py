@@ -962,3 +962,29 @@ def test_the_arc_a_box_is_given_leaves_it_room_to_brake():
         need = b.stop_distance + c.linear * b.reaction_time + c.linear ** 2 / (2.0 * r.max_linear_accel)
         assert arc_front(pts, c.linear, c.angular, need, b, r) >= need - 1e-9, (pts, target, c)
     assert moved > 50
+
+
+def test_a_box_too_fast_to_stop_short_of_a_pole_brakes_round_it():
+    """The Pioneer rolling at 0.5 m/s needs 0.42 m to brake (0.3 m/s^2): a pole 0.38 m ahead of its nose,
+    left of its centre line, is hit braking straight, so it brakes turning right (a pole on the right:
+    left) at a rate whose rollout clears it; braking straight short of a pole 1 m on, a base standing, a
+    circle robot and a wall across the whole way are left to the command."""
+    from navlib.footprint import collision_time
+    from services.behavior.modules.common import STOP, check_polygon, evade
+    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
+    b, r = cfg.behavior, cfg.robot
+    nose = max(x for x, _ in r.footprint_polygon())
+    start, accel = (0.5, 0.0), (r.max_linear_accel, r.max_angular_accel)
+    for side in (1.0, -1.0):
+        pole = wall(nose + 0.38, side * 0.15, nose + 0.38, side * 0.21, 0.01)
+        c = evade(pole, STOP, b, r, start)
+        assert c is not None and c.linear == 0.0 and c.angular * side < 0.0, (side, c)
+        poly = check_polygon(pole, b, r)
+        assert collision_time(poly, pole, 0.0, 0.0, 2.0, 1, start, accel) is not None    # straight: a hit
+        assert collision_time(poly, pole, 0.0, c.angular, 2.0, 1, start, accel) is None  # the turn: clear
+    pole = wall(nose + 0.38, 0.15, nose + 0.38, 0.21, 0.01)
+    assert evade(pole + [0.7, 0.0], STOP, b, r, start) is None      # braking straight stops short
+    assert evade(pole, STOP, b, r, (0.0, 0.0)) is None              # standing: nothing to evade
+    assert evade(pole, STOP, CFG.behavior, CFG.robot, start) is None     # a circle: the law's braking
+    across = wall(nose + 0.38, -3.0, nose + 0.38, 3.0, 0.02)
+    assert evade(across, STOP, b, r, start) is None                 # no turn clears: brake as hard as it can

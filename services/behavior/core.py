@@ -20,7 +20,7 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, backoff_room, escape_turn, finite_points, front_distance,
+from .modules.common import (STOP, Command, backoff_room, escape_turn, evade, finite_points, front_distance,
                              nearest_clearance, safe_turn, steer, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
@@ -266,6 +266,10 @@ class BehaviorCore(GoalHolder):
                 elif w != command.angular:
                     command = Command(0.0, w)
                     reason = "turning the other way round (room for the corners); " + reason
+            evasive = evade(pts, command, self.b, self.robot, self._start)
+            if evasive is not None:                    # too fast to stop short of a point: brake round it
+                command = evasive
+                reason = f"cannot stop short of a point: braking, turning at {evasive.angular:+.2f} rad/s; " + reason
         if self.module in (Module.FSTM, Module.CFM) and fstm is not None and fstm.theta is not None:
             self._theta_prev_map = wrap(fstm.theta + pose[2])
         elif self.module == Module.GTM:

@@ -288,6 +288,40 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
     return 0.0
 
 
+EVADE_TURNS = (0.25, 0.5, 1.0)      # fractions of robot.max_angular an evasive turn tries, least first (ours)
+
+
+def evade(points: np.ndarray, command: Command, cfg: BehaviorConfig, robot: RobotConfig,
+          start: tuple[float, float] | None) -> Command | None:
+    """A footprint base still rolling forward at ``start`` (measured v, w) that would touch a point even
+    braking at once with ``command``'s turn (the Pioneer brakes at 0.3 m/s^2: 0.42 m from 0.5 m/s, so a
+    turn taken at speed can leave it facing a point it cannot stop short of): brake and turn, at the
+    least rate of ``EVADE_TURNS`` x ``robot.max_angular`` either way (the command's side first) whose
+    rollout from ``start`` to a stop stays clear of the footprint grown by ``min_margin``
+    (:func:`check_polygon`). None when braking with the command's turn is clear, or when no turn is
+    (the command stands), for a circle, and for a base standing or backing up. ``points``: base frame."""
+    if not robot.footprint or start is None or start[0] <= EPS:
+        return None
+    near = within(points, braking_distance(start[0], robot.max_linear_accel) + robot.radius + cfg.min_margin)
+    if len(near) == 0:
+        return None
+    poly = check_polygon(near, cfg, robot)
+    accel = (robot.max_linear_accel, robot.max_angular_accel)
+    horizon = start[0] / robot.max_linear_accel + ROLLOUT_STEP      # until the base has stopped
+
+    def clear(w: float) -> bool:
+        return collision_time(poly, near, 0.0, w, horizon, 1, start, accel) is None
+
+    if clear(command.angular):
+        return None
+    first = 1.0 if (command.angular or start[1]) >= 0.0 else -1.0
+    for fraction in EVADE_TURNS:
+        for w in (first * fraction * robot.max_angular, -first * fraction * robot.max_angular):
+            if clear(w):
+                return Command(0.0, w)
+    return None
+
+
 BACKOFF_CHECK_SPEED = 0.5     # m/s of the rear rollout: poses every 2.5 cm (ROLLOUT_STEP at this speed)
 
 
