@@ -87,6 +87,7 @@ class BehaviorCore(GoalHolder):
         self._succeeded = False
         self._replan_failed = False
         self._aside = False                           # FSTM chose a side on the lateral axis this episode
+                                                      #   (set while FSTM drives; any switch clears it)
         self._last_replan = -math.inf
         self._wait: WaitState | None = None
         self._replan_reason = ""
@@ -113,8 +114,9 @@ class BehaviorCore(GoalHolder):
         gtm, fstm, cfm, obs, why = self._observe(stamp, pose, pts, resolution, front)
         event, reason, gtm = self._select(stamp, pose, pts, obs, why, gtm)
         # FSTM stepping aside onto the lateral axis (out of a trap) holds the longer release horizon until
-        # another module takes over
-        self._aside = self.module == Module.FSTM and (self._aside or (fstm is not None and fstm.aside))
+        # another module takes over (_switch clears it)
+        if self.module == Module.FSTM and fstm is not None and fstm.aside:
+            self._aside = True
         return self._command(stamp, pose, pts, gtm, fstm, cfm, front, previous, event, reason)
 
     def _terminal(self, previous: Module, front: float, pose) -> Decision | None:
@@ -128,7 +130,7 @@ class BehaviorCore(GoalHolder):
             if arrived is None:
                 return None
             state, reason, left = arrived
-        self.module = Module.IDLE
+        self.module, self._aside = Module.IDLE, False
         return Decision(0.0, 0.0, Module.IDLE, previous, "", reason, None, NO_GAPS, front, state, left)
 
     def _observe(self, stamp, pose, pts, resolution, front):
@@ -138,8 +140,7 @@ class BehaviorCore(GoalHolder):
         # while FSTM steps aside out of a trap (a side on its lateral axis), the path must be clear
         # fstm_release farther to hand back to GTM (a hysteresis in distance: else the trap's wall just
         # beyond the trigger ends each step aside and GTM turns the robot back into it)
-        aside = self.module == Module.FSTM and self._aside
-        horizon = self.b.front_trigger + (self.b.fstm_release if aside else 0.0)
+        horizon = self.b.front_trigger + (self.b.fstm_release if self._aside else 0.0)
         gtm = goal_tracking(tracker, pose, pts, self.b, self.robot, horizon)
         # the paper's trigger, "closer than 2 m from the robot": our reading is from the robot's edge
         near = horizon + self.robot.radius                      # the same, from the robot's centre
@@ -363,6 +364,7 @@ class BehaviorCore(GoalHolder):
     def _switch(self, module: Module, stamp: float) -> None:
         check_transition(self.module, module)
         self.module = module
+        self._aside = False
         self.debounce.reset()
         self._wait = WaitState(since=stamp, last_try=self._last_replan) if module == Module.WM else None
         if module != Module.PRM:

@@ -268,6 +268,15 @@ def within(points: np.ndarray, reach: float) -> np.ndarray:
     return points[(points[:, 0] * points[:, 0] + points[:, 1] * points[:, 1]) <= reach * reach]
 
 
+def turn_clear(poly: np.ndarray, points: np.ndarray, w: float, horizon: float, robot: RobotConfig,
+               start: tuple[float, float] | None) -> bool:
+    """Whether ``poly`` stays clear of ``points`` for ``horizon`` s turning at ``w`` with v going to 0: from
+    ``start`` (measured v, w) at the robot's acceleration limits, or on the spot (None). The rollout of the
+    turn check and of the brake-and-turn."""
+    return collision_time(poly, points, 0.0, w, horizon, 1, start,
+                          (robot.max_linear_accel, robot.max_angular_accel)) is None
+
+
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig,
               start: tuple[float, float] | None = None) -> float:
     """The angular speed to turn on the spot with: ``w`` if the footprint (:func:`check_polygon`: grown by
@@ -281,9 +290,8 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
         return w
     poly = check_polygon(points, cfg, robot)
     horizon = cfg.turn_check + (abs(start[0]) / robot.max_linear_accel if rolling else 0.0)
-    accel = (robot.max_linear_accel, robot.max_angular_accel)
     for cand in (w, -w):
-        if collision_time(poly, points, 0.0, cand, horizon, 1, start if rolling else None, accel) is None:
+        if turn_clear(poly, points, cand, horizon, robot, start if rolling else None):
             return cand
     return 0.0
 
@@ -306,18 +314,13 @@ def evade(points: np.ndarray, command: Command, cfg: BehaviorConfig, robot: Robo
     if len(near) == 0:
         return None
     poly = check_polygon(near, cfg, robot)
-    accel = (robot.max_linear_accel, robot.max_angular_accel)
     horizon = start[0] / robot.max_linear_accel + ROLLOUT_STEP      # until the base has stopped
-
-    def clear(w: float) -> bool:
-        return collision_time(poly, near, 0.0, w, horizon, 1, start, accel) is None
-
-    if clear(command.angular):
+    if turn_clear(poly, near, command.angular, horizon, robot, start):
         return None
     first = 1.0 if (command.angular or start[1]) >= 0.0 else -1.0
     for fraction in EVADE_TURNS:
         for w in (first * fraction * robot.max_angular, -first * fraction * robot.max_angular):
-            if clear(w):
+            if turn_clear(poly, near, w, horizon, robot, start):
                 return Command(0.0, w)
     return None
 
