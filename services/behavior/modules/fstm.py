@@ -32,7 +32,10 @@ deg``, so the paper's ``|theta_i - 90|`` is ``|theta_base_i|`` here):
    the middle of P_col and P_count. Where P_count is so close that the middle keeps less than the
    preferred clearance, that pair is accepted at the minimum clearance (radius + ``min_margin``): it is
    a narrow passage, and its centre is the best there is. Below the minimum the candidate is rejected,
-   as it is after ``adjust_iterations`` bends. The first candidate whose path clears every point wins.
+   as it is after ``adjust_iterations`` bends, unless last cycle's path ended at this candidate's position
+   and, from where the robot is now, still clears every point (ours: the bends of a slalom between poles
+   run out in one cycle and not the next, and FSTM swapped sides each cycle; docs/behavior.md, "Keeping
+   the path"). The first candidate whose path clears every point wins.
 """
 
 from __future__ import annotations
@@ -131,11 +134,12 @@ class PointSet:
         return len(self.x)
 
 
+BENDS_RAN_OUT = "no clear path after"     # how a candidate whose bends ran out is rejected (``_kept``)
 _FAILURES = {
     kernels.GOAL_INSIDE: lambda info, n: "gap position inside the clearance of a point",
     kernels.PASSAGE: lambda info, n: f"passage {info[0]:.2f} m wide at ({info[1]:.2f}, {info[2]:.2f})",
     kernels.CANNOT_CLEAR: lambda info, n: f"cannot clear ({info[1]:.2f}, {info[2]:.2f})",
-    kernels.NO_PATH: lambda info, n: f"no clear path after {n} bends",
+    kernels.NO_PATH: lambda info, n: f"{BENDS_RAN_OUT} {n} bends",
     kernels.LEFT_REGION: lambda info, n: "the bent path leaves the region checked",
 }
 
@@ -157,11 +161,27 @@ def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotCon
     return None, bends, _FAILURES[status](info, cfg.adjust_iterations)
 
 
+def _kept(previous: np.ndarray, goal: np.ndarray, pset: PointSet, robot: RobotConfig, cfg: BehaviorConfig
+          ) -> np.ndarray | None:
+    """Last cycle's path (base frame now; its first vertex where the robot was), for a candidate whose
+    bends ran out this cycle: if it ends at this candidate's position (within the robot's radius) and,
+    from the robot, still clears every point by the minimum clearance (its vertices behind the robot dropped)."""
+    if len(previous) < 2 or math.hypot(*(previous[-1] - goal)) > robot.radius:
+        return None
+    ahead = previous[1:-1]
+    path = np.vstack(([0.0, 0.0], ahead[ahead[:, 0] > 0.0], previous[-1:]))
+    _, minimum = clearances(cfg, robot)
+    if kernels.polyline_blocks(pset.x, pset.y, pset.r, path, float(minimum)):
+        return None
+    return path
+
+
 def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float | None,
-                        cfg: BehaviorConfig, robot: RobotConfig, point_radius: float, on_axis: bool = True
-                        ) -> FstmResult:
+                        cfg: BehaviorConfig, robot: RobotConfig, point_radius: float, on_axis: bool = True,
+                        previous: np.ndarray | None = None) -> FstmResult:
     """Steps 1-5 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
-    is the local map's cell size (m); ``on_axis``: see :func:`find_gaps`."""
+    is the local map's cell size (m); ``on_axis``: see :func:`find_gaps`; ``previous``: last cycle's chosen
+    path in this cycle's base frame (step 5: kept for its gap when the bends run out), None for none."""
     pset = PointSet(points)
     hist = distance_histogram(pset, cfg, point_radius)
     gaps, clusters = find_gaps(hist, theta_goal, cfg, robot, on_axis)
@@ -169,6 +189,9 @@ def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float
     result = FstmResult(gaps=gaps, costs=costs, clusters=clusters)
     for i in np.argsort(costs, kind="stable"):
         path, bends, why = adjust_path(gaps[i, :2], pset, robot, cfg)
+        if path is None and why.startswith(BENDS_RAN_OUT) and previous is not None:
+            path = _kept(previous, gaps[i, :2], pset, robot, cfg)
+            bends = bends if path is None else len(path) - 2
         if path is None:
             result.rejected.append(f"gap {math.degrees(gaps[i, 2]):+.0f} deg: {why}")
             continue
