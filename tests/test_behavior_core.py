@@ -540,15 +540,15 @@ def test_commands_stay_within_the_robot_limits():
         assert abs(d.angular) <= ROBOT.max_angular
 
 
-def test_front_obstacle_closer_than_2_m_starts_fstm_with_hysteresis():
+def test_front_obstacle_closer_than_2_m_starts_fstm_at_once_and_leaves_with_hysteresis():
+    """GTM -> FSTM on the first cycle that sees the trigger (row 8, not debounced); the way back is."""
     core = BehaviorCore(CFG)
     core.set_goal((6.0, 0.0, 0.0), 0.3, "g")
     far = box(2.6, -0.3, 3.0, 0.3)                                  # on the path, beyond 2 m
     assert all(d.module == Module.GTM for d in steps(core, (0.0, 0.0, 0.0), far, 5))
     near = box(1.5, -0.3, 1.9, 0.3)
-    ds = steps(core, (0.0, 0.0, 0.0), near, B.hysteresis_cycles, t0=1.0)
-    assert [d.module for d in ds] == [Module.GTM] * (B.hysteresis_cycles - 1) + [Module.FSTM]
-    assert ds[-1].event == "E1" and ds[-1].previous == Module.GTM and "E1" not in [d.event for d in ds[:-1]]
+    ds = steps(core, (0.0, 0.0, 0.0), near, 1, t0=1.0)
+    assert ds[-1].module == Module.FSTM and ds[-1].event == "E1" and ds[-1].previous == Module.GTM
     assert len(ds[-1].gaps) >= 2 and ds[-1].subgoal is not None and abs(ds[-1].subgoal[1]) > 0.3
     # the obstacle flickers in and out each cycle: no chattering
     flicker = [core.step(2.0 + 0.1 * k, (0.0, 0.0, 0.0), near if k % 2 else np.empty((0, 2)), CELL)

@@ -321,15 +321,18 @@ def test_a_plan_failure_before_any_plan_fails_the_goal_and_after_one_is_ignored(
 
 def test_oscillating_obstacle_is_damped():
     """An obstacle on the path that appears for H cycles and vanishes for H cycles would switch FSTM <->
-    GTM every H cycles; after oscillation_switches switches the debounce triples and the switching stops."""
+    GTM every H cycles; after oscillation_switches switches the debounce triples and the switching stops:
+    GTM -> FSTM is not debounced (row 8), so FSTM takes over once more and then holds, the way back to
+    GTM now wanting 3 H clear cycles in a row."""
     core = BehaviorCore(CFG)
     core.set_goal((6.0, 0.0, 0.0), 0.3, "g")
     near = box(1.5, -0.3, 1.9, 0.3)
     ds = [core.step(0.1 * k, (0.0, 0.0, 0.0), near if (k // H) % 2 else np.empty((0, 2)), CELL)
           for k in range(12 * H)]
     switches = [k for k, d in enumerate(ds) if d.event]
-    assert len(switches) == B.oscillation_switches + 1               # IDLE -> GTM counts; then damped
-    assert "oscillating" in ds[switches[-1]].reason
+    assert len(switches) == B.oscillation_switches + 2               # IDLE -> GTM counts; then damped
+    assert "oscillating" in ds[switches[-2]].reason and ds[switches[-2]].module == Module.GTM
+    assert ds[switches[-1]].event == "E1" and all(d.module == Module.FSTM for d in ds[switches[-1]:])
 
 
 def test_gtm_centres_in_a_narrow_passage_through_cfm_and_returns_when_it_ends():

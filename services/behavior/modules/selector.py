@@ -3,7 +3,8 @@
 Each cycle the core measures an :class:`Observation` (what the local map and the planner say) and asks
 :func:`select` for the first row of :data:`TRANSITIONS` whose source is the current module and whose
 guard holds (first match wins). A row whose destination is the current module means "stay". A row
-marked ``immediate`` switches at once (a planner result, or leaving IDLE); any other switch must be
+marked ``immediate`` switches at once (a planner result, leaving IDLE, or GTM meeting FSTM's trigger: the
+2 m are the paper's, and a debounce spends two cycles of them, 0.1 m at 0.5 m/s); any other switch must be
 wanted ``hysteresis_cycles`` cycles in a row (:class:`Debounce`). :func:`check_transition` raises on a
 (source, destination) pair that is not in the table, so a wrong move fails loudly.
 
@@ -65,11 +66,12 @@ TRANSITIONS: tuple[Transition, ...] = (
     Transition((P,), "stalled", W, "E4", True),
     Transition((P,), "replan failed", W, "E4", True),
     Transition((W,), "retry found a detour", P, "E3", True),
+    Transition((G,), "triggered, gap", F, "E1", True),
     Transition((G, F, C), "clear, narrow passage", C, "E2"),
     Transition((G, F, C, P, W), "clear", G, "E5"),
     Transition((W,), "triggered, no gap, no detour", W, ""),
     Transition((F, C), "triggered, gap, narrow passage", C, "E2"),
-    Transition((G, F, C, P, W), "triggered, gap", F, "E1"),
+    Transition((F, C, P, W), "triggered, gap", F, "E1"),
     Transition((G, F, C, P), "triggered, no gap", P, "E3"),
 )
 
