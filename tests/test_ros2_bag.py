@@ -62,6 +62,15 @@ def test_recording_read_back_with_mcap_holds_every_channel(tmp_path):
     assert raw.key == "scan" and LaserScan.decode(bytes(raw.data)).ranges.shape == (301,)
 
 
+def test_a_message_arriving_after_the_recording_closed_is_counted_not_raised(tmp_path):
+    w = bag.BagWriter(tmp_path / "rec", load_config())
+    odom = Odometry(stamp=0.1, pose=Pose(x=0.5)).encode()
+    assert w.write("odom", odom)
+    w.close()
+    assert not w.write("odom", odom) and w.late == 1
+    w.close()                                                   # closing twice is harmless
+
+
 def test_recording_never_overwrites(tmp_path):
     (tmp_path / "rec").mkdir()
     with pytest.raises(FileExistsError):

@@ -79,6 +79,8 @@ class BagWriter:
         self._last_ns = 0
         self.counts: dict[str, int] = {}
         self.bad = 0
+        self.late = 0                      # messages that arrived after close() (a subscriber's last ones)
+        self._closed = False
         self._footprint = False
         self.exclude = set(exclude)        # key suffixes not recorded (to keep a bag small)
 
@@ -95,7 +97,9 @@ class BagWriter:
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def write(self, suffix: str, payload: bytes, t_ns: int | None = None) -> bool:
-        """Record one message; False (and counted in ``bad``) if it is no valid message of its key."""
+        """Record one message; False (and counted in ``bad``) if it is no valid message of its key, False
+        (counted in ``late``) once the bag is closed: a subscription's callback can still be running as
+        the recording stops."""
         typ = MESSAGE_FOR_KEY.get(suffix)
         if typ is None or suffix in self.exclude:
             return False
@@ -105,6 +109,9 @@ class BagWriter:
             self.bad += 1
             return False
         with self._lock:
+            if self._closed:
+                self.late += 1
+                return False
             t_ns = max(self._last_ns + 1, t_ns if t_ns is not None else time.time_ns())
             self._last_ns = t_ns
             raw = ros.typestore().types[ros.RAW_TYPE](key=suffix, data=np.frombuffer(payload, np.uint8))
@@ -119,7 +126,9 @@ class BagWriter:
 
     def close(self) -> None:
         with self._lock:
-            self._writer.close()
+            if not self._closed:
+                self._closed = True
+                self._writer.close()
 
 
 class Recorder:
