@@ -33,6 +33,12 @@ def box(x0, y0, x1, y1):
     return np.vstack((wall(x0, y0, x1, y0), wall(x1, y0, x1, y1), wall(x1, y1, x0, y1), wall(x0, y1, x0, y0)))
 
 
+def ring(cx, cy, r, n=48):
+    """Outline of a pole, ``n`` points round it."""
+    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
+    return np.column_stack((cx + r * np.cos(a), cy + r * np.sin(a)))
+
+
 def dead_end(slot: float | None = None, depth=1.5, half_width=1.5):
     """A wall across the front at x=depth with side walls down to beside the robot; optionally a slot
     of width ``slot`` centred on the x axis."""
@@ -161,18 +167,12 @@ def test_the_chosen_gap_is_the_cheapest_feasible_one_by_eq_2_and_its_path_clears
     assert chosen >= 20 and bent >= 10                       # both outcomes were exercised
 
 
-def disc(cx, cy, r):
-    """Outline of a pole, as a local map would hold it."""
-    a = np.arange(0.0, 2.0 * math.pi, CELL / r)
-    return np.column_stack((cx + r * np.cos(a), cy + r * np.sin(a)))
-
-
 def test_last_cycles_path_is_kept_when_the_bends_run_out_on_its_gap():
     """Three poles staggered across the way: the straight-ahead gap's path needs 14 bends, more than
     adjust_iterations (12), so on its own FSTM takes a dearer gap. Given last cycle's path to that gap (the
     robot has since moved 5 cm on), FSTM keeps it while it still clears every point; a path that now hits a
     pole, or ends at another gap, is not kept."""
-    pts = np.vstack([disc(0.7 * (k + 1), 0.5 * (-1) ** k, 0.25) for k in range(3)])
+    pts = np.vstack([ring(0.7 * (k + 1), 0.5 * (-1) ** k, 0.25, n=33) for k in range(3)])   # 4.8 cm apart
     alone = free_space_tracking(pts, 0.0, None, B, ROBOT, CELL)
     cheapest = int(np.argmin(alone.costs))
     assert alone.chosen != cheapest and f"after {B.adjust_iterations} bends" in alone.rejected[0]
@@ -180,14 +180,15 @@ def test_last_cycles_path_is_kept_when_the_bends_run_out_on_its_gap():
     bent, bends, _ = fstm.adjust_path(goal, pts, ROBOT, B.model_copy(update={"adjust_iterations": 40}))
     assert bent is not None and bends > B.adjust_iterations
     previous = np.vstack(([-0.05, 0.0], bent[1:]))              # where the robot was last cycle, then on
-    kept = free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=previous)
+    here = (0.0, 0.0, 0.0)                                     # last cycle's frame in this one: the same
+    kept = free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=(previous, here))
     assert kept.chosen == cheapest
     assert np.allclose(kept.path[0], 0.0) and np.allclose(kept.path[-1], goal)
     assert clearance_of(kept.path, pts) >= MINIMUM - SLACK
     blocked = np.array([[-0.05, 0.0], goal])                    # the straight line runs through the poles
-    assert free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=blocked).chosen == alone.chosen
+    assert free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=(blocked, here)).chosen == alone.chosen
     elsewhere = previous + (0.0, 2.0 * ROBOT.radius)            # ends at no candidate of this cycle
-    assert free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=elsewhere).chosen == alone.chosen
+    assert free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=(elsewhere, here)).chosen == alone.chosen
 
 
 def test_k2_prefers_straight_ahead():
@@ -416,11 +417,6 @@ def test_cfm_stays_out_of_wide_halls_and_one_sided_walls():
     assert contour_following(wall(-2.0, 0.4, 3.0, 0.4), (1.0, 0.0), B, ROBOT) is None
     hall = np.vstack((wall(-2.0, 0.4, 3.0, 0.4), wall(-2.0, -1.2, 3.0, -1.2)))
     assert contour_following(hall, (1.0, 0.0), B, ROBOT) is None
-
-
-def ring(cx, cy, r, n=48):
-    a = np.linspace(0.0, 2 * math.pi, n, endpoint=False)
-    return np.column_stack((cx + r * np.cos(a), cy + r * np.sin(a)))
 
 
 def test_cfm_leaves_the_gap_between_two_poles_to_fstm():

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navlib.geometry import relative
 from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
 from .modules.common import (STOP, Command, backoff_room, escape_turn, evade, finite_points, front_distance,
-                             nearest_clearance, safe_turn, steer, strip_width, to_base, to_map, warm_up, wrap)
+                             nearest_clearance, safe_turn, steer, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -84,7 +85,8 @@ class BehaviorCore(GoalHolder):
         self._progress_path: PlanTracker | None = None  # the path the progress monitor measures along
         self._rotate_until = -math.inf
         self._theta_prev_map: float | None = None     # FSTM's theta_{t-1}, map frame (survives turning)
-        self._path_map: np.ndarray | None = None      # FSTM's path of the last cycle, map frame
+        self._last_path: tuple[np.ndarray, tuple] | None = None   # FSTM's last path, in the base frame of
+                                                      #   the pose it was chosen at (and that pose)
         self._succeeded = False
         self._replan_failed = False
         self._aside = False                           # FSTM chose a side on the lateral axis this episode
@@ -152,7 +154,7 @@ class BehaviorCore(GoalHolder):
         if triggered or self.module in (Module.FSTM, Module.CFM):
             # no side on the lateral axis while waiting: after local_map.memory seconds standing, what the
             # laser does not see has faded and the "edge" there is the field of view's (paper_d_dynamic)
-            previous = None if self._path_map is None else to_base(self._path_map, pose)
+            previous = None if self._last_path is None else (self._last_path[0], relative(pose, self._last_path[1]))
             fstm = free_space_tracking(pts, gtm.goal_direction, self._theta_prev(pose), self.b, self.robot,
                                        resolution, on_axis=self.module != Module.WM, previous=previous)
         release = self.b.cfm_release if self.module == Module.CFM else 0.0    # CFM's hysteresis
@@ -275,9 +277,9 @@ class BehaviorCore(GoalHolder):
                 reason = f"cannot stop short of a point: braking, turning at {evasive.angular:+.2f} rad/s; " + reason
         if self.module in (Module.FSTM, Module.CFM) and fstm is not None and fstm.theta is not None:
             self._theta_prev_map = wrap(fstm.theta + pose[2])
-            self._path_map = to_map(fstm.path, pose)
+            self._last_path = (fstm.path, pose)
         elif self.module == Module.GTM:
-            self._theta_prev_map, self._path_map = None, None
+            self._theta_prev_map, self._last_path = None, None
         nav = NavState.WAITING if self.module == Module.WM else NavState.ACTIVE
         gaps = fstm.gaps.astype(np.float32) if fstm is not None and len(fstm.gaps) else NO_GAPS
         return Decision(command.linear, command.angular, self.module, previous, event, reason,

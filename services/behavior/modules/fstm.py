@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navlib.geometry import from_frame
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
@@ -134,12 +135,11 @@ class PointSet:
         return len(self.x)
 
 
-BENDS_RAN_OUT = "no clear path after"     # how a candidate whose bends ran out is rejected (``_kept``)
 _FAILURES = {
     kernels.GOAL_INSIDE: lambda info, n: "gap position inside the clearance of a point",
     kernels.PASSAGE: lambda info, n: f"passage {info[0]:.2f} m wide at ({info[1]:.2f}, {info[2]:.2f})",
     kernels.CANNOT_CLEAR: lambda info, n: f"cannot clear ({info[1]:.2f}, {info[2]:.2f})",
-    kernels.NO_PATH: lambda info, n: f"{BENDS_RAN_OUT} {n} bends",
+    kernels.NO_PATH: lambda info, n: f"no clear path after {n} bends",
     kernels.LEFT_REGION: lambda info, n: "the bent path leaves the region checked",
 }
 
@@ -150,22 +150,30 @@ def adjust_path(goal: np.ndarray, points: np.ndarray | PointSet, robot: RobotCon
     Returns (path or None, bends, why it failed).
 
     Up to ``adjust_iterations`` bends for every candidate tried, compiled (``kernels.adjust_path``)."""
-    pset = points if isinstance(points, PointSet) else PointSet(points)
+    _, path, bends, why = _adjust(goal, points if isinstance(points, PointSet) else PointSet(points), robot, cfg)
+    return path, bends, why
+
+
+def _adjust(goal: np.ndarray, pset: PointSet, robot: RobotConfig, cfg: BehaviorConfig
+            ) -> tuple[int, np.ndarray | None, int, str]:
+    """:func:`adjust_path` with the kernel's status first (``kernels.OK``, ``NO_PATH``: the bends ran out, ...)."""
     preferred, minimum = clearances(cfg, robot)
     status, bends, path, info = kernels.adjust_path(
         float(goal[0]), float(goal[1]), pset.x, pset.y, pset.r, float(preferred), float(minimum),
         float(robot.lateral_radius), 2.0 * float(robot.lateral_radius), float(cluster_distance(cfg, robot)),
         int(cfg.adjust_iterations))
     if status == kernels.OK:
-        return path, bends, ""
-    return None, bends, _FAILURES[status](info, cfg.adjust_iterations)
+        return status, path, bends, ""
+    return status, None, bends, _FAILURES[status](info, cfg.adjust_iterations)
 
 
-def _kept(previous: np.ndarray, goal: np.ndarray, pset: PointSet, robot: RobotConfig, cfg: BehaviorConfig
-          ) -> np.ndarray | None:
-    """Last cycle's path (base frame now; its first vertex where the robot was), for a candidate whose
-    bends ran out this cycle: if it ends at this candidate's position (within the robot's radius) and,
-    from the robot, still clears every point by the minimum clearance (its vertices behind the robot dropped)."""
+def _kept(previous: tuple[np.ndarray, tuple[float, float, float]], goal: np.ndarray, pset: PointSet,
+          robot: RobotConfig, cfg: BehaviorConfig) -> np.ndarray | None:
+    """Last cycle's path, for a candidate whose bends ran out this cycle: if it ends at this candidate's
+    position (within the robot's radius) and, from the robot, still clears every point by the minimum
+    clearance (its vertices behind the robot dropped). ``previous``: that path in the base frame it was
+    chosen in, and that frame's pose in this cycle's base frame (moved here only when it is needed)."""
+    previous = from_frame(*previous)
     if len(previous) < 2 or math.hypot(*(previous[-1] - goal)) > robot.radius:
         return None
     ahead = previous[1:-1]
@@ -178,18 +186,19 @@ def _kept(previous: np.ndarray, goal: np.ndarray, pset: PointSet, robot: RobotCo
 
 def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float | None,
                         cfg: BehaviorConfig, robot: RobotConfig, point_radius: float, on_axis: bool = True,
-                        previous: np.ndarray | None = None) -> FstmResult:
+                        previous: tuple[np.ndarray, tuple[float, float, float]] | None = None) -> FstmResult:
     """Steps 1-5 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
     is the local map's cell size (m); ``on_axis``: see :func:`find_gaps`; ``previous``: last cycle's chosen
-    path in this cycle's base frame (step 5: kept for its gap when the bends run out), None for none."""
+    path, in its own base frame, and that frame's pose in this one (step 5: kept for its gap when the bends
+    run out), None for none."""
     pset = PointSet(points)
     hist = distance_histogram(pset, cfg, point_radius)
     gaps, clusters = find_gaps(hist, theta_goal, cfg, robot, on_axis)
     costs = gap_costs(gaps[:, 2], theta_goal, theta_prev, cfg) if len(gaps) else np.empty(0)
     result = FstmResult(gaps=gaps, costs=costs, clusters=clusters)
     for i in np.argsort(costs, kind="stable"):
-        path, bends, why = adjust_path(gaps[i, :2], pset, robot, cfg)
-        if path is None and why.startswith(BENDS_RAN_OUT) and previous is not None:
+        status, path, bends, why = _adjust(gaps[i, :2], pset, robot, cfg)
+        if status == kernels.NO_PATH and previous is not None:
             path = _kept(previous, gaps[i, :2], pset, robot, cfg)
             bends = bends if path is None else len(path) - 2
         if path is None:
