@@ -807,19 +807,19 @@ def test_a_rolling_base_checks_the_turn_it_will_really_make():
 
 def test_a_rolling_base_brakes_straight_before_it_turns_on_the_spot():
     """The Pioneer rolling at 0.8 m/s, told to turn on the spot, brakes straight first (1.07 m at
-    0.3 m/s^2) while the way ahead is clear: above 0.3 m/s^2 x turn_check (0.3 s) = 0.09 m/s it cannot stop
-    within the turn check, and its spin would be an arc through space the laser has not seen (MRPB
-    narrow_graph_1). Slower than that, standing, with a wall ahead within its braking (the turn checks
-    and the brake-and-turn take it), a circle and the Jackal (20 m/s^2) turn as before."""
+    0.3 m/s^2) while the way ahead is clear: it would stop farther on than its radius (0.31 m; from
+    sqrt(2 x 0.3 x 0.31) = 0.43 m/s), and its spin would be an arc through space the laser has not seen
+    (MRPB narrow_graph_1). Slower than that, standing, with a wall ahead within its braking (the turn
+    checks and the brake-and-turn take it), braking harder, a circle and the Jackal turn as before."""
     from services.behavior.modules.common import brakes_first, braking_distance
     cfg = load_config(overrides=["robot.profile=pioneer3dx"])
     b, robot = cfg.behavior, cfg.robot
     side = np.column_stack([np.linspace(0.5, 4.0, 36), np.full(36, -0.8)])    # a wall at the right, ahead
     assert brakes_first(side, b, robot, (0.8, 0.0))
     assert brakes_first(side, b, robot, (0.8, -0.3))                           # w eased off while braking
-    limit = robot.max_linear_accel * b.turn_check
+    limit = math.sqrt(2.0 * robot.max_linear_accel * robot.radius)
     assert brakes_first(side, b, robot, (limit + 0.01, 0.0)) and not brakes_first(side, b, robot, (limit - 0.01, 0.0))
-    assert not brakes_first(side, b.model_copy(update={"turn_check": 3.0}), robot, (0.8, 0.0))
+    assert not brakes_first(side, b, robot.model_copy(update={"max_linear_accel": 1.2}), (0.8, 0.0))
     assert not brakes_first(side, b, robot, (0.0, 0.0)) and not brakes_first(side, b, robot, None)
     front = max(x for x, _ in robot.footprint)
     stop = braking_distance(0.8, robot.max_linear_accel)
