@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 from schemas import Module, NavState
 from services.behavior import eband, vfh, vff
 from services.behavior.controller import CONTROLLERS
-from services.behavior.modules.common import to_base
+from navlib.geometry import to_frame
 from services.runtime.config import load_config
 from zenav import bench
 
@@ -29,7 +29,7 @@ def simulate(core, obstacles_map: np.ndarray, start, steps: int, dt: float = 0.1
     """Kinematic unicycle driven by the core's commands; yields (pose, decision) per cycle."""
     x, y, th = start
     for k in range(steps):
-        pts = to_base(obstacles_map, (x, y, th)) if len(obstacles_map) else np.empty((0, 2))
+        pts = to_frame(obstacles_map, (x, y, th)) if len(obstacles_map) else np.empty((0, 2))
         d = core.step(k * dt, (x, y, th), pts, CELL)
         yield (x, y, th), d
         if d.nav_state != NavState.ACTIVE:

@@ -7,7 +7,7 @@ import pytest
 
 from schemas import Module, NavState
 from services.behavior.dwa import DWACore
-from services.behavior.modules.common import to_base
+from navlib.geometry import to_frame
 from services.runtime.config import ConfigError, load_config
 
 CFG = load_config()
@@ -32,7 +32,7 @@ def simulate(core: DWACore, obstacles_map: np.ndarray, start, steps: int, dt: fl
     """Kinematic unicycle driven by the core's commands; yields (pose, decision) per cycle."""
     x, y, th = start
     for k in range(steps):
-        pts = to_base(obstacles_map, (x, y, th)) if len(obstacles_map) else np.empty((0, 2))
+        pts = to_frame(obstacles_map, (x, y, th)) if len(obstacles_map) else np.empty((0, 2))
         d = core.step(k * dt, (x, y, th), pts, CELL)
         yield (x, y, th), d
         for _ in range(5):

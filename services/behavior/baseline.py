@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navlib.geometry import to_frame
 from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .core import Decision, Replanner
-from .modules.common import finite_points, front_distance, strip_width, to_base, warm_up
+from .modules.common import finite_points, front_distance, strip_width, warm_up
 from .modules.gtm import GoalHolder, PlanTracker
 
 NO_GAPS = np.empty((0, 3), np.float32)
@@ -90,7 +91,7 @@ class PathFollower(GoalHolder):
         s, offset = tracker.project(pose[:2])
         left = tracker.length - s + offset
         target_map = tracker.point_at(s + self.p.lookahead) if left > self.p.lookahead else np.array(self.goal[:2])
-        target = to_base(np.asarray(target_map, dtype=np.float64)[None, :], pose)[0]
+        target = to_frame(np.asarray(target_map, dtype=np.float64)[None, :], pose)[0]
         out = self.command(stamp, pose, pts, target, tracker, s, front)
         r = self.robot
         v = min(max(float(out.linear), r.min_linear), r.max_linear)

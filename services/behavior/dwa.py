@@ -40,11 +40,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from navlib.geometry import from_frame, to_frame
 from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .core import Decision, Replanner
-from .modules.common import finite_points, strip_width, warm_up, front_distance, polyline_distance, to_base, to_map
+from .modules.common import finite_points, strip_width, warm_up, front_distance, polyline_distance
 from .modules.gtm import GoalHolder, PlanTracker
 
 _NO_GAPS = np.empty((0, 3), np.float32)
@@ -121,7 +122,7 @@ class DWACore(GoalHolder):
         target_map = tracker.point_at(s + self.p.lookahead)
         if left <= self.p.lookahead:
             target_map = np.array(self.goal[:2])
-        target = to_base(target_map[None, :], pose)[0]
+        target = to_frame(target_map[None, :], pose)[0]
 
         win = self.evaluate(pts, target, dt)
         self.last_window = win
@@ -237,7 +238,7 @@ class DWACore(GoalHolder):
             self._best_left, self._best_left_at = left, stamp
         if self.replanner is None or not len(pts) or stamp - self._last_replan < self.p.replan_period:
             return False
-        ahead = to_base(tracker.between(s, s + self.p.register_range), pose)
+        ahead = to_frame(tracker.between(s, s + self.p.register_range), pose)
         blocked = len(ahead) > 0 and bool((polyline_distance(pts, ahead)[0] < self.robot.radius).any())
         stuck = stamp - self._best_left_at >= self.p.stuck_time
         if not (blocked or stuck):
@@ -245,7 +246,7 @@ class DWACore(GoalHolder):
         self._last_replan = stamp
         near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= self.p.register_range]
         try:
-            path = self.replanner(pose, to_map(near, pose).astype(np.float32))
+            path = self.replanner(pose, from_frame(near, pose).astype(np.float32))
         except Exception:            # a timeout or a broken planner: keep the old plan, retry later
             return False
         if path is None or len(path) == 0:

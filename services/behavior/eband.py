@@ -37,10 +37,11 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from navlib.geometry import from_frame, to_frame
 from schemas import Module
 
 from .baseline import PathFollower, Steer
-from .modules.common import drive_to, nearest_clearance, to_base, to_map
+from .modules.common import drive_to, nearest_clearance
 from .modules.gtm import PlanTracker
 
 
@@ -165,7 +166,7 @@ class EBandCore(PathFollower):
             pts = tracker.between(s, end_s)
         else:
             old = self.band.xy
-            ahead = to_base(old, pose)[:, 0] > 0.0           # bubbles the robot has passed are dropped
+            ahead = to_frame(old, pose)[:, 0] > 0.0           # bubbles the robot has passed are dropped
             ahead[-1] = True
             first = int(np.argmax(ahead))
             pts = np.vstack((robot, old[first:-1], tracker.between(self._end_s, end_s)))
@@ -178,15 +179,15 @@ class EBandCore(PathFollower):
     def command(self, stamp, pose, pts, target, tracker, s, front) -> Steer:
         p = self.p
         band = self._update_band(pose, tracker, s)
-        tree = cKDTree(to_map(pts, pose)) if len(pts) else None
+        tree = cKDTree(from_frame(pts, pose)) if len(pts) else None
         rho = self.relax(band, tree)
         self.band, self.last_rho = band, rho
         replanned = self._replan_if_broken(stamp, pose, pts, bool((rho[1:] <= 0.0).any()))
-        aim = to_base(self._aim(band, tree, np.array(pose[:2]))[None, :], pose)[0]
+        aim = to_frame(self._aim(band, tree, np.array(pose[:2]))[None, :], pose)[0]
         cmd = drive_to(aim, front, nearest_clearance(pts, self.robot.radius), self.b, self.robot)
         reason = (f"v {cmd.linear:.2f} w {cmd.angular:+.2f}: band of {len(band.xy)} bubbles, "
                   f"{band.length:.1f} m, least rho {float(rho.min()):.2f} m" + ("; replanned" if replanned else ""))
-        return Steer(cmd.linear, cmd.angular, reason, path=to_base(band.xy, pose).astype(np.float32))
+        return Steer(cmd.linear, cmd.angular, reason, path=to_frame(band.xy, pose).astype(np.float32))
 
     def _aim(self, band: Band, tree: cKDTree | None, robot: np.ndarray) -> np.ndarray:
         """The band point ``lookahead`` along it, pulled back (in 5 cm steps) until the straight chord
@@ -219,7 +220,7 @@ class EBandCore(PathFollower):
         self._last_replan = stamp
         near = pts[np.hypot(pts[:, 0], pts[:, 1]) <= p.register_range]
         try:
-            path = self.replanner(pose, to_map(near, pose).astype(np.float32))
+            path = self.replanner(pose, from_frame(near, pose).astype(np.float32))
         except Exception:            # a timeout or a broken planner: keep the band, retry later
             return False
         if path is None or len(path) == 0:

@@ -27,19 +27,6 @@ def wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-def to_base(xy: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """Map-frame points (N x 2) -> the base frame of ``pose``."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx, dy = xy[:, 0] - pose[0], xy[:, 1] - pose[1]
-    return np.column_stack((c * dx + s * dy, -s * dx + c * dy))
-
-
-def to_map(xy: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """Base-frame points (N x 2) of ``pose`` -> the map frame."""
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.column_stack((pose[0] + c * xy[:, 0] - s * xy[:, 1], pose[1] + s * xy[:, 0] + c * xy[:, 1]))
-
-
 def polyline_distance(points: np.ndarray, path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance from each point (N x 2) to the polyline ``path`` (M x 2, M >= 1) and the index of the
     nearest segment (segment k joins path[k] and path[k+1])."""

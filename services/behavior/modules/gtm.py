@@ -20,11 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from navlib.geometry import to_frame
 from schemas import NavState
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
-from .common import EPS, clearances, to_base
+from .common import EPS, clearances
 
 #: how far along the path (m) the progress search looks beyond the last projection, and before it
 SEARCH_AHEAD, SEARCH_BACK = 4.0, 0.5
@@ -184,7 +185,8 @@ class GoalHolder:
 
 
 def _point_to_base(xy: np.ndarray, pose: tuple[float, float, float]) -> np.ndarray:
-    """One map-frame point -> the base frame: :func:`to_base`'s arithmetic without its array overhead."""
+    """One map-frame point -> the base frame: :func:`navlib.geometry.to_frame`'s arithmetic without its
+    array overhead."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     dx, dy = float(xy[0]) - pose[0], float(xy[1]) - pose[1]
     return np.array([c * dx + s * dy, -s * dx + c * dy])
@@ -210,14 +212,14 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
     goal_pt = far_pt if horizon == cfg.front_trigger else \
         _point_to_base(tracker.point_at(min(s + cfg.front_trigger, tracker.length)), pose)
     # the robot, the chord to the lookahead point, then the path on to the horizon: the rows of
-    # vstack(([0, 0], target, to_base(tracker.between(ahead, far)))), whose first and last rows are
+    # vstack(([0, 0], target, to_frame(tracker.between(ahead, far)))), whose first and last rows are
     # target and far_pt again (the same arithmetic), built without recomputing them
     rows = [(0.0, 0.0), target]
     if far > ahead + EPS:
         rows.append(target)
         inner = tracker.xy[(tracker.s > ahead) & (tracker.s < far)]
         if len(inner):
-            rows.extend(to_base(inner, pose))
+            rows.extend(to_frame(inner, pose))
         rows.append(far_pt)
     check = np.array(rows)
     _, minimum = clearances(cfg, robot)

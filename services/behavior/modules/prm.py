@@ -13,9 +13,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from navlib.geometry import from_frame
 from services.runtime.config import BehaviorConfig
 
-from .common import to_map
 
 #: (robot map pose, obstacle points in the MAP frame N x 2) -> new path N x 3 (map frame) or None
 Replanner = Callable[[tuple[float, float, float], np.ndarray], "np.ndarray | None"]
@@ -25,7 +25,7 @@ def front_obstacles(points: np.ndarray, pose: tuple[float, float, float], cfg: B
     """The points PRM registers as walls: in front of the robot, within ``register_range``; map frame."""
     r = np.hypot(points[:, 0], points[:, 1])
     sel = (points[:, 0] > 0.0) & (r <= cfg.register_range)
-    return to_map(points[sel].astype(np.float64), pose).astype(np.float32)
+    return from_frame(points[sel].astype(np.float64), pose).astype(np.float32)
 
 
 def request_detour(replanner: Replanner | None, pose: tuple[float, float, float], points: np.ndarray,
