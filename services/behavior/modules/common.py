@@ -264,22 +264,30 @@ def turn_clear(poly: np.ndarray, points: np.ndarray, w: float, horizon: float, r
                           (robot.max_linear_accel, robot.max_angular_accel)) is None
 
 
+TURN_FRACTIONS = (1.0, 0.5, 0.25)   # of the asked w a turn on the spot tries, fastest first, each way (ours)
+
+
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig,
               start: tuple[float, float] | None = None) -> float:
-    """The angular speed to turn on the spot with: ``w`` if the footprint (:func:`check_polygon`: grown by
-    ``min_margin``) stays clear of every point while turning that way for ``turn_check`` seconds, else ``-w``
-    if the other way is clear, else 0 (a corner would touch a point either way). A circle, or a robot with
-    nothing inside its turning circle, turns as asked. ``start``: the base's measured (v, w); a base still
-    rolling (|v| above ``EPS``) is rolled out from it, braking at ``robot.max_linear_accel``, for
-    ``turn_check`` plus its time to stop: what it sweeps is an arc, not the spot."""
-    rolling = start is not None and abs(start[0]) > EPS
-    if w == 0.0 or not robot.footprint or (not rolling and room_to_turn(points, cfg, robot)):
+    """The angular speed to turn on the spot with: the fastest of ``TURN_FRACTIONS`` x ``w`` (at each, the
+    asked way first, then the other) whose rollout keeps the footprint (:func:`check_polygon`: grown by
+    ``min_margin``) clear of every point for ``turn_check`` seconds plus the time the base takes to stop
+    that turn (|w| / ``robot.max_angular_accel``: the Pioneer needs 3 s to stop a 5.24 rad/s spin, and
+    a check that ended before would leave it turning into what it found); 0 when none is clear. A
+    circle, or a robot standing with nothing inside its turning circle, turns as asked. ``start``: the
+    base's measured (v, w); a base still moving is rolled out from it at its acceleration limits (and for
+    its time to stop rolling too): what it sweeps is an arc, not the spot. The rollout turns at the
+    candidate all along, which sweeps at least what turning and then stopping does."""
+    moving = start is not None and (abs(start[0]) > EPS or abs(start[1]) > EPS)
+    if w == 0.0 or not robot.footprint or (not moving and room_to_turn(points, cfg, robot)):
         return w
     poly = check_polygon(points, cfg, robot)
-    horizon = cfg.turn_check + (abs(start[0]) / robot.max_linear_accel if rolling else 0.0)
-    for cand in (w, -w):
-        if turn_clear(poly, points, cand, horizon, robot, start if rolling else None):
-            return cand
+    rolling = abs(start[0]) / robot.max_linear_accel if moving else 0.0
+    for fraction in TURN_FRACTIONS:
+        for cand in (w * fraction, -w * fraction):
+            horizon = cfg.turn_check + abs(cand) / robot.max_angular_accel + rolling
+            if turn_clear(poly, points, cand, horizon, robot, start if moving else None):
+                return cand
     return 0.0
 
 
