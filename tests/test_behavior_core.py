@@ -819,38 +819,6 @@ def test_a_rolling_base_checks_the_turn_it_will_really_make():
     assert safe_turn(wall(rolled + b.min_margin + 0.03), 2.0, b, robot, start=(0.5, 0.0)) == 2.0
 
 
-def test_a_rolling_base_brakes_straight_before_it_turns_on_the_spot():
-    """The Pioneer rolling at 0.8 m/s, told to turn on the spot, brakes straight first (1.07 m at
-    0.3 m/s^2) while the way ahead is clear: it would stop farther on than its radius (0.31 m; from
-    sqrt(2 x 0.3 x 0.31) = 0.43 m/s), and its spin would be an arc through space the laser has not seen
-    (MRPB narrow_graph_1). Slower than that, standing, with a wall ahead within its braking (the turn
-    checks and the brake-and-turn take it), braking harder, a circle and the Jackal turn as before."""
-    from services.behavior.modules.common import brakes_first, braking_distance
-    cfg = load_config(overrides=["robot.profile=pioneer3dx"])
-    b, robot = cfg.behavior, cfg.robot
-    side = np.column_stack([np.linspace(0.5, 4.0, 36), np.full(36, -0.8)])    # a wall at the right, ahead
-    assert brakes_first(side, b, robot, (0.8, 0.0))
-    assert brakes_first(side, b, robot, (0.8, -0.3))                           # w eased off while braking
-    limit = math.sqrt(2.0 * robot.max_linear_accel * robot.radius)
-    assert brakes_first(side, b, robot, (limit + 0.01, 0.0)) and not brakes_first(side, b, robot, (limit - 0.01, 0.0))
-    assert not brakes_first(side, b, robot.model_copy(update={"max_linear_accel": 1.2}), (0.8, 0.0))
-    assert not brakes_first(side, b, robot, (0.0, 0.0)) and not brakes_first(side, b, robot, None)
-    front = max(x for x, _ in robot.footprint)
-    stop = braking_distance(0.8, robot.max_linear_accel)
-    ahead = lambda gap: np.column_stack([np.full(25, front + gap), np.linspace(-0.6, 0.6, 25)])   # noqa: E731
-    assert not brakes_first(ahead(stop - 0.05), b, robot, (0.8, 0.0))
-    assert brakes_first(ahead(stop + b.min_margin + 0.05), b, robot, (0.8, 0.0))
-    assert not brakes_first(side, b, ROBOT, (0.8, 0.0))
-    jackal = load_config(overrides=["robot.profile=jackal"])
-    assert not brakes_first(side, jackal.behavior, jackal.robot, (2.0, 0.0))
-    core = BehaviorCore(cfg)
-    core.set_goal((-3.0, 0.0, 0.0), 0.3, "behind")
-    d = core.step(0.0, (0.0, 0.0, 0.0), side, CELL, velocity=(0.8, 0.0))
-    assert (d.linear, d.angular) == (0.0, 0.0) and "braking straight before turning" in d.reason, d.reason
-    d = core.step(0.1, (0.0, 0.0, 0.0), side, CELL, velocity=(0.0, 0.0))
-    assert d.linear == 0.0 and d.angular != 0.0, d.reason
-
-
 def test_a_rolling_base_does_not_swing_into_a_door_it_cannot_brake_for():
     """The Pioneer at 1 m/s in a 1.2 m corridor passes a 0.9 m door on its left, the target through it.
     Taken as obeying at once, the turn toward the door is clear; rolled out from 1 m/s at its 0.3 m/s^2

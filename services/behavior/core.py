@@ -21,8 +21,8 @@ from schemas import Module, NavState
 from services.runtime.config import NavConfig
 
 from .modules.cfm import CfmResult, contour_following
-from .modules.common import (STOP, Command, backoff_room, brakes_first, escape_turn, evade, finite_points,
-                             front_distance, nearest_clearance, safe_turn, steer, strip_width, warm_up, wrap)
+from .modules.common import (STOP, Command, backoff_room, escape_turn, evade, finite_points, front_distance,
+                             nearest_clearance, safe_turn, steer, strip_width, warm_up, wrap)
 from .modules.fstm import FstmResult, free_space_tracking
 from .modules.gtm import GoalHolder, GtmResult, PlanTracker, goal_tracking
 from .modules.prm import Replanner, request_detour
@@ -243,11 +243,8 @@ class BehaviorCore(GoalHolder):
             command = Command(-self._backoff_speed(), 0.0)
             reason = f"recovery: backing up ({self._backoff_until - stamp:.1f} s left); " + reason
         elif stamp < self._rotate_until:               # recovery: turn on the spot to look around
-            if brakes_first(pts, self.b, self.robot, self._start):
-                command, reason = STOP, f"recovery: {self._braking()}; " + reason
-            else:
-                command = Command(0.0, safe_turn(pts, turn, self.b, self.robot, self._start))
-                reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
+            command = Command(0.0, safe_turn(pts, turn, self.b, self.robot, self._start))
+            reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
             command = STOP if target is None else steer(target, front, clearance, pts, self.b, self.robot,
                                                         start=self._start)
@@ -262,10 +259,7 @@ class BehaviorCore(GoalHolder):
                     # steers to the freeing heading (v stays 0 at this front distance)
                     command = steer((math.cos(turn), math.sin(turn)), front, clearance, pts, self.b, self.robot)
                     reason = f"blocked at the side: turning {math.degrees(turn):+.0f} deg to clear it; " + reason
-            if command.linear == 0.0 and command.angular != 0.0 and \
-                    brakes_first(pts, self.b, self.robot, self._start):      # still rolling: brake first
-                command, reason = STOP, f"{self._braking()}; " + reason
-            elif command.linear == 0.0 and command.angular != 0.0:    # turning on the spot: room for corners?
+            if command.linear == 0.0 and command.angular != 0.0:      # turning on the spot: room for corners?
                 w = safe_turn(pts, command.angular, self.b, self.robot, self._start)
                 if w == 0.0:
                     command = steer(target, front, clearance, pts, self.b, self.robot, in_place=False,
@@ -365,9 +359,6 @@ class BehaviorCore(GoalHolder):
                 self._rotate_until = stamp + self.b.recovery_turn_time
             self._tried.append(step)
             return step.startswith("replan") and self.module in (Module.GTM, Module.FSTM, Module.CFM, Module.PRM)
-
-    def _braking(self) -> str:
-        return f"braking straight before turning on the spot (rolling at {self._start[0]:.2f} m/s)"
 
     def _backoff_speed(self) -> float:
         """m/s the recovery backs up at: ``backoff_speed``, no faster than the base allows (0: never)."""

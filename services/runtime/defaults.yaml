@@ -123,8 +123,9 @@ behavior:
                               #   paper robot (0.5 m/s) is untouched (a floor of 0.2 m/s made 7c slower and no
                               #   safer under realistic); the 2 m/s Jackal slows to it (BARN train: a collision
                               #   fewer in 50 worlds; docs/behavior.md, section 3)
-  turn_check: 0.3             # s of turning on the spot a footprint robot checks against the local map first
-                              #   (ours: a 10 Hz cycle plus the base's lag); blocked both ways = no turn
+  turn_check: 0.3             # s of turning on the spot a footprint robot checks against the local map, on top
+                              #   of the time its base takes to stop the turn (ours: a 10 Hz cycle plus the
+                              #   base's lag); blocked both ways at 1, 1/2 and 1/4 of the rate = no turn
   oscillation_switches: 6     # more module switches than this within oscillation_window is an oscillation
   oscillation_window: 10.0    # s (by stamps)
   oscillation_factor: 3       # the debounce is multiplied by this while oscillating

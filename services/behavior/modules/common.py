@@ -291,29 +291,6 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
     return 0.0
 
 
-def brakes_first(points: np.ndarray, cfg: BehaviorConfig, robot: RobotConfig,
-                 start: tuple[float, float] | None) -> bool:
-    """Whether a footprint base told to turn on the spot brakes straight first: it still rolls forward so
-    fast that it stops farther on than its own circumscribed radius (v above sqrt(2 x
-    ``robot.max_linear_accel`` x ``robot.radius``): 0.43 m/s for the Pioneer's 0.3 m/s^2; never for the
-    Jackal or the TurtleBot3 below their top speeds), and braking with the turn eased off (w to 0 at
-    ``robot.max_angular_accel``) keeps the footprint grown by ``min_margin`` (:func:`check_polygon`)
-    clear of every point until it stands. Such a turn "on the spot" is an arc its braking draws through
-    space the laser has not looked at; straight on is where it has been driving (MRPB narrow_graph_1: told
-    to spin at 5.24 rad/s at 0.82 m/s, the Pioneer swung 30 deg while rolling 1 m and met a wall it could
-    not stop short of; 3 m ahead were clear). A base that stops within its radius turns as before (ours:
-    braking first below that cost the Pioneer 3 of 31 MRPB arrivals). Circles turn as asked, as in
-    :func:`safe_turn`. ``points``: base frame."""
-    if not robot.footprint or start is None or start[0] <= EPS:
-        return False
-    stop = braking_distance(start[0], robot.max_linear_accel)
-    if stop <= robot.radius:
-        return False
-    near = within(points, stop + robot.radius + cfg.min_margin)
-    horizon = start[0] / robot.max_linear_accel + ROLLOUT_STEP      # until the base has stopped
-    return len(near) == 0 or turn_clear(check_polygon(near, cfg, robot), near, 0.0, horizon, robot, start)
-
-
 EVADE_TURNS = (0.25, 0.5, 1.0)      # fractions of robot.max_angular an evasive turn tries, least first (ours)
 
 
