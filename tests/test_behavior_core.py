@@ -774,10 +774,11 @@ def test_the_speed_lets_a_slow_braking_base_stop_within_the_front_distance():
 def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
     """Jackal-sized box (corners 0.333 m out): a post at (-0.30, -0.10), inside the turning circle behind
     its right rear corner, blocks turning clockwise (that corner swings into it) but not anticlockwise,
-    for a base that stops its turn at once; posts on both sides leave a quarter-rate turn, posts beside
-    every corner none; a circle, or a post beyond the corners, changes nothing. At 3 rad/s^2 the base needs 0.67 s to stop a 2 rad/s turn: the
+    for a base that stops its turn at once; posts on both sides, or beside every corner, block both ways;
+    a circle, or a post beyond the corners, changes nothing. At 3 rad/s^2 the base needs 0.67 s to stop a 2 rad/s turn: the
     check covers it (0.97 s, 111 deg, and the rear-left corner swings into the post the other way round),
-    so the box turns at half the rate (1 rad/s, 0.63 s, 36 deg), the asked way where that is clear."""
+    so the box, which cannot stop 2 rad/s within turn_check, turns at half the rate (1 rad/s, 0.63 s,
+    36 deg), the asked way where that is clear."""
     from services.behavior.modules.common import safe_turn
     robot = ROBOT.model_copy(update={"footprint": JACKAL})
     instant = robot.model_copy(update={"max_angular_accel": 1e6})
@@ -787,8 +788,12 @@ def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
     assert safe_turn(post, -2.0, B, robot) == 1.0
     assert safe_turn(post, 2.0, B, robot) == 1.0
     assert safe_turn(np.array([[-0.30, 0.10]]), -2.0, B, robot) == -1.0
-    both = np.array([[-0.30, -0.10], [0.30, -0.10]])     # only a quarter-rate turn (9 deg in the check) fits
-    assert safe_turn(both, 2.0, B, instant) == 0.5 and safe_turn(both, -2.0, B, instant) == -0.5
+    # a base that stops a 2 rad/s turn within turn_check (7 rad/s^2: 0.29 s) turns at 2 rad/s or not at
+    # all: 0.59 s of it, 67 deg, meets the post either way
+    assert safe_turn(post, -2.0, B, robot.model_copy(update={"max_angular_accel": 7.0})) == 0.0
+    both = np.array([[-0.30, -0.10], [0.30, -0.10]])
+    assert safe_turn(both, 2.0, B, instant) == 0.0 and safe_turn(both, -2.0, B, instant) == 0.0
+    assert safe_turn(both, 2.0, B, robot) == 0.0
     corners = np.array([[0.32 * math.cos(math.radians(a)), 0.32 * math.sin(math.radians(a))]
                         for c in (40, 140, 220, 320) for a in (c - 5, c + 5)])     # 5 deg beside each corner
     assert safe_turn(corners, 2.0, B, instant) == 0.0 and safe_turn(corners, -2.0, B, instant) == 0.0

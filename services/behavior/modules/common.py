@@ -269,11 +269,12 @@ TURN_FRACTIONS = (1.0, 0.5, 0.25)   # of the asked w a turn on the spot tries, f
 
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig,
               start: tuple[float, float] | None = None) -> float:
-    """The angular speed to turn on the spot with: the fastest of ``TURN_FRACTIONS`` x ``w`` (at each, the
-    asked way first, then the other) whose rollout keeps the footprint (:func:`check_polygon`: grown by
-    ``min_margin``) clear of every point for ``turn_check`` seconds plus the time the base takes to stop
-    that turn (|w| / ``robot.max_angular_accel``: the Pioneer needs 3 s to stop a 5.24 rad/s spin, and
-    a check that ended before would leave it turning into what it found); 0 when none is clear. A
+    """The angular speed to turn on the spot with: ``w`` if the footprint (:func:`check_polygon`: grown by
+    ``min_margin``) stays clear of every point turning that way for ``turn_check`` seconds plus the time
+    the base takes to stop that turn (|w| / ``robot.max_angular_accel``: the Pioneer needs 3 s to stop a
+    5.24 rad/s spin, and a check that ended before would leave it turning into what it found), else
+    ``-w`` if that is clear; a base that cannot stop ``w`` within ``turn_check`` then tries 1/2 and 1/4
+    of it (``TURN_FRACTIONS``, each way), whose stops it may afford; 0 when none is clear. A
     circle, or a robot standing with nothing inside its turning circle, turns as asked. ``start``: the
     base's measured (v, w); a base still moving is rolled out from it at its acceleration limits (and for
     its time to stop rolling too): what it sweeps is an arc, not the spot. The rollout turns at the
@@ -283,7 +284,8 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
         return w
     poly = check_polygon(points, cfg, robot)
     rolling = abs(start[0]) / robot.max_linear_accel if moving else 0.0
-    for fraction in TURN_FRACTIONS:
+    fractions = TURN_FRACTIONS if abs(w) / robot.max_angular_accel > cfg.turn_check else TURN_FRACTIONS[:1]
+    for fraction in fractions:
         for cand in (w * fraction, -w * fraction):
             horizon = cfg.turn_check + abs(cand) / robot.max_angular_accel + rolling
             if turn_clear(poly, points, cand, horizon, robot, start if moving else None):
