@@ -806,6 +806,19 @@ def test_a_footprint_turns_on_the_spot_the_way_its_corners_have_room_for():
     assert safe_turn(ahead, -1.0, B, robot, (0.0, 0.0)) == -1.0 and safe_turn(ahead, -1.0, B, robot, (0.0, 1.5)) == 0.0
 
 
+def test_the_core_says_which_turn_on_the_spot_it_took_instead():
+    """The goal to the right of the Jackal-sized box at the paper robot's 1.5 rad/s and 3 rad/s^2: with a
+    post behind its right rear corner it turns the other way, with one behind its left rear corner the
+    asked way at half the rate (each at the rate whose stop it can afford), and the reason says which."""
+    robot = ROBOT.model_copy(update={"footprint": JACKAL})
+    for post, w, said in (((-0.30, -0.10), 0.75, "turning the other way round"),
+                          ((-0.30, 0.10), -0.75, "turning at -0.75 rad/s (room to stop the turn)")):
+        core = BehaviorCore(CFG.model_copy(update={"robot": robot}))
+        core.set_goal((0.0, -3.0, 0.0), 0.3, "right")
+        d = core.step(0.0, (0.0, 0.0, 0.0), np.array([post]), CELL)
+        assert (d.linear, d.angular) == (0.0, w) and d.reason.startswith(said), d.reason
+
+
 def test_a_rolling_base_checks_the_turn_it_will_really_make():
     """The Pioneer at 0.5 m/s, told to turn on the spot, brakes at 0.3 m/s^2 while it turns: it rolls
     0.42 m first. A wall across its way 0.3 m beyond its front edge is out of reach of its corners turning

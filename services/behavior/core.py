@@ -269,9 +269,9 @@ class BehaviorCore(GoalHolder):
                     reason = ("no room to turn on the spot: " + ("turning on an arc; " if command.linear > 0.0
                                                                   else "stopped; ")) + reason
                 elif w != command.angular:
-                    command = Command(0.0, w)
                     reason = ("turning the other way round (room for the corners); " if w * command.angular < 0.0
                               else f"turning at {w:+.2f} rad/s (room to stop the turn); ") + reason
+                    command = Command(0.0, w)
             evasive = evade(pts, command, self.b, self.robot, self._start)
             if evasive is not None:                    # too fast to stop short of a point: brake round it
                 command = evasive

@@ -283,11 +283,11 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
     if w == 0.0 or not robot.footprint or (not moving and room_to_turn(points, cfg, robot)):
         return w
     poly = check_polygon(points, cfg, robot)
-    rolling = abs(start[0]) / robot.max_linear_accel if moving else 0.0
+    roll_stop = abs(start[0]) / robot.max_linear_accel if moving else 0.0     # s to stop rolling
     fractions = TURN_FRACTIONS if abs(w) / robot.max_angular_accel > cfg.turn_check else TURN_FRACTIONS[:1]
     for fraction in fractions:
         for cand in (w * fraction, -w * fraction):
-            horizon = cfg.turn_check + abs(cand) / robot.max_angular_accel + rolling
+            horizon = cfg.turn_check + abs(cand) / robot.max_angular_accel + roll_stop
             if turn_clear(poly, points, cand, horizon, robot, start if moving else None):
                 return cand
     return 0.0
