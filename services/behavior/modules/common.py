@@ -264,7 +264,7 @@ def turn_clear(poly: np.ndarray, points: np.ndarray, w: float, horizon: float, r
                           (robot.max_linear_accel, robot.max_angular_accel)) is None
 
 
-TURN_FRACTIONS = (1.0, 0.5, 0.25)   # of the asked w a turn on the spot tries, fastest first, each way (ours)
+TURN_FRACTIONS = (1.0, 0.5, 0.25)   # of a rate a turn tries: on the spot fastest first, evading least first (ours)
 
 
 def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotConfig,
@@ -293,15 +293,12 @@ def safe_turn(points: np.ndarray, w: float, cfg: BehaviorConfig, robot: RobotCon
     return 0.0
 
 
-EVADE_TURNS = (0.25, 0.5, 1.0)      # fractions of robot.max_angular an evasive turn tries, least first (ours)
-
-
 def evade(points: np.ndarray, command: Command, cfg: BehaviorConfig, robot: RobotConfig,
           start: tuple[float, float] | None) -> Command | None:
     """A footprint base still rolling forward at ``start`` (measured v, w) that would touch a point even
     braking at once with ``command``'s turn (the Pioneer brakes at 0.3 m/s^2: 0.42 m from 0.5 m/s, so a
     turn taken at speed can leave it facing a point it cannot stop short of): brake and turn, at the
-    least rate of ``EVADE_TURNS`` x ``robot.max_angular`` either way (the command's side first) whose
+    least rate of ``TURN_FRACTIONS`` x ``robot.max_angular`` either way (the command's side first) whose
     rollout from ``start`` to a stop stays clear of the footprint grown by ``min_margin``
     (:func:`check_polygon`). None when braking with the command's turn is clear, or when no turn is
     (the command stands), for a circle, and for a base standing or backing up. ``points``: base frame."""
@@ -315,7 +312,7 @@ def evade(points: np.ndarray, command: Command, cfg: BehaviorConfig, robot: Robo
     if turn_clear(poly, near, command.angular, horizon, robot, start):
         return None
     first = 1.0 if (command.angular or start[1]) >= 0.0 else -1.0
-    for fraction in EVADE_TURNS:
+    for fraction in reversed(TURN_FRACTIONS):
         for w in (first * fraction * robot.max_angular, -first * fraction * robot.max_angular):
             if turn_clear(poly, near, w, horizon, robot, start):
                 return Command(0.0, w)
