@@ -24,7 +24,8 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# the variants `make test` leaves out (pytest -m slow): more scenarios of the same fault tests
+# what `make test` leaves out (pytest -m slow): more scenarios of the same fault tests, and the check that
+# sharded campaigns merge into the serial table (35 s: it kept the default run near its 10 minutes)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 

@@ -83,6 +83,7 @@ def _tables(path: Path) -> list[str]:
 
 
 @pytest.mark.integration
+@pytest.mark.slow               # 35 s of campaigns, the default run's longest test: `make test-slow` runs it
 @pytest.mark.timeout(280)
 def test_parallel_shards_merge_into_the_serial_runs_table(tmp_path):
     cases = tiny_cases()
