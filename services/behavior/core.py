@@ -237,13 +237,14 @@ class BehaviorCore(GoalHolder):
         turn = self.robot.max_angular * self.b.recovery_turn_rate
         if stamp < self._backoff_until and backoff_room(pts, BACKOFF_MIN, self.b, self.robot) < BACKOFF_MIN:
             self._backoff_until = -math.inf            # something behind now: stop backing up
-        if stamp < self._rotate_until and safe_turn(pts, turn, self.b, self.robot, self._start) == 0.0:
+        rotate = safe_turn(pts, turn, self.b, self.robot, self._start) if stamp < self._rotate_until else 0.0
+        if stamp < self._rotate_until and rotate == 0.0:
             self._rotate_until = -math.inf             # a corner would touch a point either way: stop turning
         if stamp < self._backoff_until:                # recovery: back straight up, out of the wedge
             command = Command(-self._backoff_speed(), 0.0)
             reason = f"recovery: backing up ({self._backoff_until - stamp:.1f} s left); " + reason
         elif stamp < self._rotate_until:               # recovery: turn on the spot to look around
-            command = Command(0.0, safe_turn(pts, turn, self.b, self.robot, self._start))
+            command = Command(0.0, rotate)
             reason = f"recovery: turning on the spot ({self._rotate_until - stamp:.1f} s left); " + reason
         else:
             command = STOP if target is None else steer(target, front, clearance, pts, self.b, self.robot,

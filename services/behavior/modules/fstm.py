@@ -167,13 +167,12 @@ def _adjust(goal: np.ndarray, pset: PointSet, robot: RobotConfig, cfg: BehaviorC
     return status, None, bends, _FAILURES[status](info, cfg.adjust_iterations)
 
 
-def _kept(previous: tuple[np.ndarray, tuple[float, float, float]], goal: np.ndarray, pset: PointSet,
-          robot: RobotConfig, cfg: BehaviorConfig) -> np.ndarray | None:
-    """Last cycle's path, for a candidate whose bends ran out this cycle: if it ends at this candidate's
-    position (within the robot's radius) and, from the robot, still clears every point by the minimum
-    clearance (its vertices behind the robot dropped). ``previous``: that path in the base frame it was
-    chosen in, and that frame's pose in this cycle's base frame (moved here only when it is needed)."""
-    previous = from_frame(*previous)
+def _kept(previous: np.ndarray, goal: np.ndarray, pset: PointSet, robot: RobotConfig, cfg: BehaviorConfig
+          ) -> np.ndarray | None:
+    """Last cycle's path (this cycle's base frame; its first vertex where the robot was), for a candidate
+    whose bends ran out this cycle: if it ends at this candidate's position (within the robot's radius)
+    and, from the robot, still clears every point by the minimum clearance (its vertices behind the robot
+    dropped)."""
     if len(previous) < 2 or math.hypot(*(previous[-1] - goal)) > robot.radius:
         return None
     ahead = previous[1:-1]
@@ -196,10 +195,12 @@ def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float
     gaps, clusters = find_gaps(hist, theta_goal, cfg, robot, on_axis)
     costs = gap_costs(gaps[:, 2], theta_goal, theta_prev, cfg) if len(gaps) else np.empty(0)
     result = FstmResult(gaps=gaps, costs=costs, clusters=clusters)
+    moved = None                  # last cycle's path in this frame, moved once, when a candidate needs it
     for i in np.argsort(costs, kind="stable"):
         status, path, bends, why = _adjust(gaps[i, :2], pset, robot, cfg)
         if status == kernels.NO_PATH and previous is not None:
-            path = _kept(previous, gaps[i, :2], pset, robot, cfg)
+            moved = from_frame(*previous) if moved is None else moved
+            path = _kept(moved, gaps[i, :2], pset, robot, cfg)
             bends = bends if path is None else len(path) - 2
         if path is None:
             result.rejected.append(f"gap {math.degrees(gaps[i, 2]):+.0f} deg: {why}")
