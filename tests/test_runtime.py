@@ -95,6 +95,50 @@ def test_sigterm_stops_a_service_within_two_seconds(router, tmp_path):
         wait_until(lambda: "motor_bridge" not in probe.alive(), 5, "liveliness token to go")
 
 
+SIGNALLED_SPIN = """
+import os, signal, sys, threading, time
+from services.runtime.node import Node
+from services.runtime.zconfig import ZenohOptions
+signal.signal(signal.SIGUSR1, lambda s, f: None)
+main = threading.main_thread().ident
+def signals():   # other signals interrupt the main thread's waits, then the SIGTERM comes
+    t0 = time.monotonic()
+    sent = False
+    while True:
+        signal.pthread_kill(main, signal.SIGUSR1)
+        if not sent and time.monotonic() - t0 > 1.0:
+            print("sigterm", flush=True)
+            os.kill(os.getpid(), signal.SIGTERM)
+            sent = True
+        time.sleep(0.0003)
+with Node("test_node", zenoh_opts=ZenohOptions(mode="client", connect=[sys.argv[1]], identity="test")) as node:
+    threading.Thread(target=signals, daemon=True).start()
+    node.spin()
+"""
+
+
+def test_sigterm_wakes_a_spin_whose_wait_other_signals_interrupt(router):
+    """CPython 3.11's SimpleQueue.get(timeout), once a signal interrupts it, may wait on past its
+    timeout until the next put: a quiet service's spin then missed its SIGTERM until the shutdown grace
+    killed it (code 1). The handler wakes spin itself, so the stop takes well under a second."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-c", SIGNALLED_SPIN, router.endpoint], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "sigterm"
+        t0 = time.monotonic()
+        proc.wait(timeout=10.0)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = proc.stderr.read()
+    assert proc.returncode == 0, err[-2000:]
+    assert took < 1.0, took
+
+
 def test_stamp_matcher_holds_a_message_until_the_other_stream_reaches_its_stamp():
     from services.runtime import StampMatcher, interpolate_pose
 

@@ -332,17 +332,20 @@ def cmd_echo(args: argparse.Namespace) -> int:
     session = _session(args)
     from services.runtime import StopFlag
 
-    stop = StopFlag()
     import queue
 
     q: queue.SimpleQueue = queue.SimpleQueue()
+    stop = StopFlag(wake=lambda: q.put(None))    # a signal wakes the get (services.runtime.node.Node)
     sub = session.declare_subscriber(key, lambda s: q.put((str(s.key_expr), s.payload.to_bytes())))
     try:
         while not stop and (args.count is None or count["n"] < args.count):
             try:
-                k, payload = q.get(timeout=0.1)
+                item = q.get(timeout=0.1)
             except queue.Empty:
                 continue
+            if item is None:
+                continue
+            k, payload = item
             print(json.dumps(decode_payload(k, payload, full=args.full), default=str), flush=True)
             count["n"] += 1
     finally:

@@ -112,15 +112,19 @@ def add_common_args(parser: argparse.ArgumentParser) -> None:
 
 class StopFlag:
     """Set by SIGINT/SIGTERM: a plain flag that loops poll (not an Event, DESIGN 8). For processes that
-    are not services (the router, the launcher, the CLI's tools). ``restore()`` puts the old handlers
-    back."""
+    are not services (the router, the launcher, the CLI's tools). ``wake``, if given, runs in the
+    handler: a loop that waits on a ``queue.SimpleQueue`` must be woken by a put (see ``Node``'s
+    handler). ``restore()`` puts the old handlers back."""
 
-    def __init__(self) -> None:
+    def __init__(self, wake: Callable[[], None] | None = None) -> None:
         self.set = False
+        self._wake = wake
         self._old = {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def _on_signal(self, signum: int, frame: Any) -> None:
         self.set = True
+        if self._wake is not None:
+            self._wake()
 
     def __bool__(self) -> bool:
         return self.set
@@ -240,7 +244,12 @@ class Node:
             # signal: after SHUTDOWN_GRACE the stacks go to the log (stderr) and the process exits (code 1).
             faulthandler.dump_traceback_later(SHUTDOWN_GRACE, exit=True)
             self._grace_armed = True
-        self._stop = True
+        self.stop()
+        # The put in stop() wakes spin; the stop flag alone is not enough. CPython 3.11's
+        # SimpleQueue.get(timeout) that a signal interrupts can go on waiting past its timeout until the
+        # next put (measured: 2 s waits for a 0.01 s timeout under a stream of signals; a motor_bridge
+        # with no traffic sat the 3 s grace out in spin's get, 3 of 40 SIGTERMs under load).
+        # SimpleQueue.put is reentrant: safe in a signal handler.
 
     def stop(self) -> None:
         self._stop = True
