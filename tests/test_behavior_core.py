@@ -9,7 +9,7 @@ from schemas import Module, NavState
 from services.behavior import BehaviorCore
 from services.behavior.modules.cfm import contour_following, wall_length
 from services.behavior.modules.common import clearances, cluster_distance, nearest_clearance, polyline_distance
-from services.behavior.modules import fstm, gtm, kernels
+from services.behavior.modules import common, fstm, gtm, kernels
 from services.behavior.modules.fstm import SLACK, free_space_tracking
 from services.local_map import LocalMapCore
 from services.runtime import load_config
@@ -191,6 +191,56 @@ def test_last_cycles_path_is_kept_when_the_bends_run_out_on_its_gap():
     assert free_space_tracking(pts, 0.0, None, B, ROBOT, CELL, previous=(elsewhere, here)).chosen == alone.chosen
 
 
+def chord_clearance(q, points):
+    return clearance_of(np.array([[0.0, 0.0], q]), points)
+
+
+def on_path(q, path):
+    d, _ = polyline_distance(np.asarray(q, dtype=float).reshape(1, 2), path)
+    return d[0] < 1e-9
+
+
+def test_fstm_steers_at_the_farthest_point_of_its_path_whose_chord_keeps_the_paths_clearance():
+    """Steering at a vertex past a bend cuts the bend, and FSTM's bends go round what the path keeps
+    clear (Fig. 7c: the path 6.4 cm from a box, the chord to the vertex the robot steered at 3.0 cm). On
+    random clutter the subgoal lies on the path, its chord keeps every point as far as the path does up
+    to it (or PREFERRED), and a chord to the next vertex would not (it is the farthest such vertex)."""
+    rng = np.random.default_rng(5)
+    cut = 0
+    for _ in range(60):
+        pts = random_clutter(rng)
+        res = free_space_tracking(pts, rng.uniform(-1.0, 1.0), None, B, ROBOT, CELL)
+        if not res.feasible:
+            continue
+        q, path = res.subgoal, res.path
+        assert on_path(q, path)
+        k = next(i for i in range(1, len(path)) if on_path(q, path[:i + 1]))   # q on the segment into path[k]
+        upto = np.vstack((path[:k], q))
+        assert chord_clearance(q, pts) >= min(PREFERRED, clearance_of(upto, pts)) - 2 * SLACK
+        if not np.allclose(q, path[k]):
+            cut += 1                 # stopped short on a segment: the chord to its end cuts in
+            assert chord_clearance(path[k], pts) < min(PREFERRED, clearance_of(path[:k + 1], pts)) - SLACK
+        elif k + 1 < len(path):
+            nxt = path[k + 1]
+            assert chord_clearance(nxt, pts) < min(PREFERRED, clearance_of(path[:k + 2], pts)) - SLACK
+    assert cut >= 5
+
+
+def test_pursuit_point_stops_short_of_a_corner_that_its_chord_would_cut():
+    """A path bent round a box's corner: the vertex past the bend is 0.25 m+ away (what FSTM steered at
+    before), and the chord to it passes the corner closer than the path does; the pursuit point lies
+    before it, on the segment into it, and keeps the path's clearance."""
+    corner = box(0.0, -0.7, 0.3, -0.3)         # ahead right; its corner (0.3, -0.3) inside the bend
+    path = np.array([[0.0, 0.0], [0.35, 0.0], [0.8, -0.5], [1.4, -0.5]])
+    along = clearance_of(path[:3], corner)
+    assert chord_clearance(path[2], corner) < along - 0.1      # the old subgoal cuts the corner
+    q = common.pursuit_point(path, corner, PREFERRED)
+    assert on_path(q, path[1:3]) and not np.allclose(q, path[2])
+    assert chord_clearance(q, corner) >= min(PREFERRED, along) - SLACK
+    clear = common.pursuit_point(path, corner + (0.0, -1.0), PREFERRED)   # the box a metre off: no cut
+    assert np.allclose(clear, path[-1])
+
+
 def test_k2_prefers_straight_ahead():
     """Two doors, the goal (and last cycle's direction) between them nearer the left one: k1 and k3 alone
     take the left (+60 deg) door; the default k2 (0.5) pays |theta_i| for it and takes the straight one
@@ -273,7 +323,7 @@ def test_fstm_stepping_aside_hands_back_to_gtm_only_when_the_path_is_clear_fstm_
 
 def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):
     """Each compiled kernel's reference is its own source run by Python (``py_func``); FSTM and GTM with
-    every kernel interpreted choose the same gaps and paths as compiled, on random clutter."""
+    every kernel interpreted choose the same gaps, paths and subgoals as compiled, on random clutter."""
     import numba
     dispatchers = {n for n, v in vars(kernels).items()
                    if isinstance(v, numba.core.registry.CPUDispatcher) and not n.startswith("_")}
@@ -306,6 +356,7 @@ def test_kernels_run_interpreted_decide_as_compiled(monkeypatch):
         i = free_space_tracking(p, g, None, B, ROBOT, CELL)
         assert i.chosen == c.chosen and i.bends == c.bends and np.allclose(i.gaps, c.gaps)
         assert (i.path is None) == (c.path is None) and (i.path is None or np.allclose(i.path, c.path))
+        assert (i.subgoal is None) == (c.subgoal is None) and (i.subgoal is None or np.allclose(i.subgoal, c.subgoal))
     for (p, q, u), c in zip(walls, lengths):
         assert wall_length(p, q, u, B.cfm_wall, cluster_distance(B, ROBOT)) == pytest.approx(c, abs=1e-12)
     for (p, g), c in zip(lanes, passages):

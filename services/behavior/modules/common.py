@@ -47,6 +47,28 @@ def polyline_distance(points: np.ndarray, path: np.ndarray) -> tuple[np.ndarray,
     return np.sqrt(d2[np.arange(len(points)), seg]), seg
 
 
+PURSUIT_BISECTIONS = 8      # halvings of the segment where the chord first cuts in (ours: < 1 cm on 2 m)
+
+
+def pursuit_point(path: np.ndarray, points: np.ndarray, clearance: float) -> np.ndarray:
+    """The farthest point along ``path`` (M x 2, base frame, ``path[0]`` the robot) the robot may steer
+    straight at without cutting a corner toward a point (ours): the chord from the robot to it keeps
+    every point at least as far as the path up to there does, or ``clearance`` if that is less. Vertex
+    by vertex while the chord to it does; on the segment where it first does not, the farthest point
+    that does, found by halving (``PURSUIT_BISECTIONS``). Steering at a vertex past a bend cuts the
+    bend, and a path's bends go round the points it keeps clear (Fig. 7c: a path 6.4 cm from a box, the
+    chord to the vertex the robot steered at 3.0 cm). ``points``: finite N x 2, base frame. Compiled:
+    ``kernels.pursuit_point``."""
+    path = np.ascontiguousarray(path, dtype=np.float64)
+    if len(path) < 2:
+        return path[-1].copy()
+    reach = float(np.hypot(path[:, 0], path[:, 1]).max()) + clearance
+    near = np.ascontiguousarray(within(points, reach), dtype=np.float64)
+    if len(near) == 0:
+        return path[-1].copy()
+    return np.array(kernels.pursuit_point(near, path, float(clearance), PURSUIT_BISECTIONS))
+
+
 def finite_points(points: np.ndarray) -> np.ndarray:
     """The finite rows of an N x 2 array as a new C-contiguous float64 array (what the kernels take)."""
     pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)

@@ -36,6 +36,11 @@ deg``, so the paper's ``|theta_i - 90|`` is ``|theta_base_i|`` here):
    and, from where the robot is now, still clears every point (ours: the bends of a slalom between poles
    run out in one cycle and not the next, and FSTM swapped sides each cycle; docs/behavior.md, "Keeping
    the path"). The first candidate whose path clears every point wins.
+6. **Following the path** ("the robot traces" it): the robot steers at the farthest point along the path
+   whose chord from the robot keeps every point as far as the path up to there does, or the preferred
+   clearance if that is less (ours, ``common.pursuit_point``): the bends go round the points the path
+   keeps clear, and steering at a vertex past a bend cuts it toward them (Fig. 7c: a path 6.4 cm from
+   a box, the chord to the vertex then steered at, the first 0.25 m or more away, 3.0 cm).
 """
 
 from __future__ import annotations
@@ -49,7 +54,7 @@ from navlib.geometry import from_frame
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
-from .common import clearances, cluster_distance
+from .common import clearances, cluster_distance, pursuit_point
 
 _TWO_PI = 2.0 * math.pi
 SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
@@ -71,7 +76,7 @@ class FstmResult:
     clusters: int                       # clusters found in the histogram
     chosen: int = -1                    # index into gaps of the selected candidate, -1 if none is feasible
     path: np.ndarray | None = None      # adjusted path robot -> G (base frame), starts at (0, 0)
-    subgoal: np.ndarray | None = None   # the vertex of ``path`` the robot steers to
+    subgoal: np.ndarray | None = None   # the point of ``path`` the robot steers at (step 6)
     theta: float | None = None          # theta_t of Eq. 3 (base frame), kept as next cycle's theta_prev
     bends: int = 0                      # P_col/P_count bends the chosen path needed
     rejected: list[str] = field(default_factory=list)   # why the cheaper candidates failed
@@ -186,7 +191,7 @@ def _kept(previous: np.ndarray, goal: np.ndarray, pset: PointSet, robot: RobotCo
 def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float | None,
                         cfg: BehaviorConfig, robot: RobotConfig, point_radius: float, on_axis: bool = True,
                         previous: tuple[np.ndarray, tuple[float, float, float]] | None = None) -> FstmResult:
-    """Steps 1-5 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
+    """Steps 1-6 above: the cheapest gap (Eq. 2-3) whose adjusted path clears every point; ``point_radius``
     is the local map's cell size (m); ``on_axis``: see :func:`find_gaps`; ``previous``: last cycle's chosen
     path, in its own base frame, and that frame's pose in this one (step 5: kept for its gap when the bends
     run out), None for none."""
@@ -207,7 +212,6 @@ def free_space_tracking(points: np.ndarray, theta_goal: float, theta_prev: float
             continue
         result.chosen, result.path, result.bends = int(i), path, bends
         result.theta = float(gaps[i, 2])
-        far = np.hypot(path[1:, 0], path[1:, 1]) >= robot.radius
-        result.subgoal = path[1:][far][0] if far.any() else path[-1]
+        result.subgoal = pursuit_point(path, pset.xy, clearances(cfg, robot)[0])
         break
     return result

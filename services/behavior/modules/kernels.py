@@ -1,6 +1,6 @@
 """The loops of a behavior cycle, compiled with numba: FSTM's distance histogram (step 1 of
 ``fstm.py``), gap positions (step 3) and path adjustment (step 5) with its final check, GTM's projection
-on the path and blocking check, the front distance, the filter of non-finite points, the nearest point ahead,
+on the path and blocking check, the pursuit point of FSTM's and GTM's paths, the front distance, the filter of non-finite points, the nearest point ahead,
 and CFM's lateral points and wall length.
 
 The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py``, ``cfm.py`` and ``common.py``,
@@ -180,6 +180,44 @@ def _min_d2_to_polyline(x, y, path, m):
         if d2 < best:
             best = d2
     return best
+
+
+@njit(cache=True, inline="always")
+def _least_to_segment(points, ax, ay, bx, by):
+    """Least distance from the rows of ``points`` (N x 2) to the segment a-b."""
+    abx, aby = bx - ax, by - ay
+    l2 = max(abx * abx + aby * aby, EPS * EPS)
+    best = np.inf
+    for i in range(points.shape[0]):
+        d = _seg_dist(points[i, 0], points[i, 1], ax, ay, abx, aby, l2)
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True)
+def pursuit_point(points, path, clearance, bisections):
+    """``common.pursuit_point`` on the points (N x 2) within reach of the robot; returns (x, y)."""
+    m = path.shape[0]
+    ox, oy = path[0, 0], path[0, 1]
+    kept = np.inf
+    for k in range(1, m):
+        ax, ay, bx, by = path[k - 1, 0], path[k - 1, 1], path[k, 0], path[k, 1]
+        along = _least_to_segment(points, ax, ay, bx, by)
+        if _least_to_segment(points, ox, oy, bx, by) >= min(clearance, kept, along) - SLACK:
+            kept = min(kept, along)
+            continue
+        lo, hi = 0.0, 1.0            # the chord to a clears (k = 1: a is the robot), to b does not
+        for _ in range(bisections):
+            mid = 0.5 * (lo + hi)
+            qx, qy = ax + mid * (bx - ax), ay + mid * (by - ay)
+            need = min(clearance, kept, _least_to_segment(points, ax, ay, qx, qy)) - SLACK
+            if _least_to_segment(points, ox, oy, qx, qy) >= need:
+                lo = mid
+            else:
+                hi = mid
+        return ax + lo * (bx - ax), ay + lo * (by - ay)
+    return path[m - 1, 0], path[m - 1, 1]
 
 
 @njit(cache=True)
@@ -525,7 +563,7 @@ def lateral_nearest(points, lat_min, lat_max, horizon):
 
 #: every compiled kernel; ``k.py_func`` is its reference (the same source, interpreted)
 KERNELS = (nearest_per_bin, nearest_ahead, gap_positions, polyline_blocks, adjust_path, blocked_at, finite_rows, front_distance,
-           project_on, linked_extent, lateral_nearest)
+           project_on, linked_extent, lateral_nearest, pursuit_point)
 
 _warm = False
 
@@ -550,4 +588,5 @@ def warm_up() -> None:
     project_on(finite_rows(xy), 0, 3, 0.5, 0.1)
     linked_extent(finite_rows(xy), 1.0, 0.1, 0.0, 1.0, 1.0, 0.55)
     lateral_nearest(finite_rows(xy), 0.78, 2.36, 1.2)
+    pursuit_point(finite_rows(xy), np.array([[0.0, 0.0], [1.0, 0.3], [2.0, 0.0]]), 0.35, 8)
     _warm = True
