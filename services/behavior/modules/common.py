@@ -57,16 +57,12 @@ def pursuit_point(path: np.ndarray, points: np.ndarray, clearance: float) -> np.
     by vertex while the chord to it does; on the segment where it first does not, the farthest point
     that does, found by halving (``PURSUIT_BISECTIONS``). Steering at a vertex past a bend cuts the
     bend, and a path's bends go round the points it keeps clear (Fig. 7c: a path 6.4 cm from a box, the
-    chord to the vertex the robot steered at 3.0 cm). ``points``: finite N x 2, base frame. Compiled:
-    ``kernels.pursuit_point``."""
-    path = np.ascontiguousarray(path, dtype=np.float64)
+    chord to the vertex the robot steered at 3.0 cm). ``points``: finite N x 2, base frame, C-contiguous
+    float64 (:func:`finite_points`). Compiled: ``kernels.pursuit_point``."""
     if len(path) < 2:
-        return path[-1].copy()
-    reach = float(np.hypot(path[:, 0], path[:, 1]).max()) + clearance
-    near = np.ascontiguousarray(within(points, reach), dtype=np.float64)
-    if len(near) == 0:
-        return path[-1].copy()
-    return np.array(kernels.pursuit_point(near, path, float(clearance), PURSUIT_BISECTIONS))
+        return np.array(path[-1], dtype=np.float64)
+    return np.array(kernels.pursuit_point(points, np.ascontiguousarray(path, dtype=np.float64), float(clearance),
+                                          PURSUIT_BISECTIONS))
 
 
 def finite_points(points: np.ndarray) -> np.ndarray:

@@ -183,36 +183,61 @@ def _min_d2_to_polyline(x, y, path, m):
 
 
 @njit(cache=True, inline="always")
-def _least_to_segment(points, ax, ay, bx, by):
-    """Least distance from the rows of ``points`` (N x 2) to the segment a-b."""
+def _least_to_segment(points, ax, ay, bx, by, cap):
+    """Least distance from the rows of ``points`` (N x 2) to the segment a-b, or ``cap`` if that is less
+    (the points outside the segment's box grown by ``cap`` are skipped)."""
     abx, aby = bx - ax, by - ay
     l2 = max(abx * abx + aby * aby, EPS * EPS)
-    best = np.inf
+    lox, hix = min(ax, bx) - cap, max(ax, bx) + cap
+    loy, hiy = min(ay, by) - cap, max(ay, by) + cap
+    best = cap * cap
     for i in range(points.shape[0]):
-        d = _seg_dist(points[i, 0], points[i, 1], ax, ay, abx, aby, l2)
-        if d < best:
-            best = d
-    return best
+        x, y = points[i, 0], points[i, 1]
+        if x < lox or x > hix or y < loy or y > hiy:
+            continue
+        rx, ry = x - ax, y - ay
+        t = (rx * abx + ry * aby) / l2
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        ex, ey = rx - t * abx, ry - t * aby
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best = d2
+    return math.sqrt(best)
 
 
 @njit(cache=True)
-def pursuit_point(points, path, clearance, bisections):
-    """``common.pursuit_point`` on the points (N x 2) within reach of the robot; returns (x, y)."""
+def pursuit_point(all_points, path, clearance, bisections):
+    """``common.pursuit_point`` (``path``: M >= 2 rows); returns (x, y). Only the points within the
+    clearance of the path's box can count: those are copied out first."""
     m = path.shape[0]
     ox, oy = path[0, 0], path[0, 1]
-    kept = np.inf
+    lox, loy, hix, hiy = ox, oy, ox, oy
+    for v in range(1, m):
+        lox, hix = min(lox, path[v, 0]), max(hix, path[v, 0])
+        loy, hiy = min(loy, path[v, 1]), max(hiy, path[v, 1])
+    lox, loy, hix, hiy = lox - clearance, loy - clearance, hix + clearance, hiy + clearance
+    points = np.empty_like(all_points)
+    n = 0
+    for i in range(all_points.shape[0]):
+        x, y = all_points[i, 0], all_points[i, 1]
+        if x > lox and x < hix and y > loy and y < hiy:
+            points[n, 0], points[n, 1] = x, y
+            n += 1
+    points = points[:n]
+    kept = clearance                 # min(clearance, the least distance of a point to the path so far)
     for k in range(1, m):
         ax, ay, bx, by = path[k - 1, 0], path[k - 1, 1], path[k, 0], path[k, 1]
-        along = _least_to_segment(points, ax, ay, bx, by)
-        if _least_to_segment(points, ox, oy, bx, by) >= min(clearance, kept, along) - SLACK:
-            kept = min(kept, along)
+        along = _least_to_segment(points, ax, ay, bx, by, kept)
+        need = along - SLACK
+        if _least_to_segment(points, ox, oy, bx, by, need) >= need:
+            kept = along
             continue
         lo, hi = 0.0, 1.0            # the chord to a clears (k = 1: a is the robot), to b does not
         for _ in range(bisections):
             mid = 0.5 * (lo + hi)
             qx, qy = ax + mid * (bx - ax), ay + mid * (by - ay)
-            need = min(clearance, kept, _least_to_segment(points, ax, ay, qx, qy)) - SLACK
-            if _least_to_segment(points, ox, oy, qx, qy) >= need:
+            need = _least_to_segment(points, ax, ay, qx, qy, kept) - SLACK
+            if _least_to_segment(points, ox, oy, qx, qy, need) >= need:
                 lo = mid
             else:
                 hi = mid
