@@ -576,6 +576,23 @@ def test_gtm_tracks_the_plan_and_ignores_stale_plans():
     assert d.angular > 0 and d.distance_left == pytest.approx(6.0)
 
 
+def test_gtm_steers_short_of_a_lookahead_point_whose_chord_cuts_the_corner_the_plan_rounds():
+    """The plan turns left round a box's corner 0.4 m off it; the chord to the lookahead point (0.8 m on)
+    passes it at 0.32 m: not blocked (the minimum is 0.27 m) but closer than the plan keeps, and GTM
+    steers at a point before it on the plan whose chord keeps the preferred clearance. The box a metre
+    away, it steers at the lookahead point."""
+    assert B.lookahead == pytest.approx(0.8)
+    plan = gtm.PlanTracker(np.array([[0.0, 0.0], [0.6, 0.0], [0.6, 1.5]]))
+    corner = box(-0.6, 0.4, 0.2, 1.2)                             # its corner (0.2, 0.4) inside the turn
+    res = gtm.goal_tracking(plan, (0.0, 0.0, 0.0), corner, B, ROBOT)
+    assert not res.blocked
+    assert chord_clearance([0.6, 0.2], corner) < PREFERRED - 0.02  # the lookahead point's chord cuts in
+    assert on_path(res.target, plan.xy) and res.target[1] < 0.2 - 0.05
+    assert chord_clearance(res.target, corner) >= PREFERRED - SLACK
+    far = gtm.goal_tracking(gtm.PlanTracker(plan.xy), (0.0, 0.0, 0.0), corner + (-1.0, 1.0), B, ROBOT)
+    assert far.target == pytest.approx((0.6, 0.2))
+
+
 def test_commands_stay_within_the_robot_limits():
     core = BehaviorCore(CFG)
     core.set_goal((-5.0, 0.1, 0.0), 0.3, "behind")

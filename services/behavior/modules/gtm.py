@@ -7,6 +7,10 @@ the robot is about to drive: the chord from the robot to the lookahead point, th
 ``front_trigger`` metres ahead. That is our reading of the paper's "no obstacle is on the robot's path"
 and of the 2 m trigger of FSTM (event E1).
 
+Ours: the robot steers at the lookahead point only if the chord to it keeps every point as far as the
+path there does (or the preferred clearance, if less); else at the farthest point before it whose chord
+does (``common.pursuit_point``): a door approached at an angle, the chord cuts the jamb the path rounds.
+
 Ours: a blocked path that a shift across it by up to ``path_shift`` clears is not blocked; GTM then aims
 at the shifted target. The plan lives in the map frame, the points in the robot's, and the localizer's
 error (a few centimetres) moves what the robot sees against the plan: in a 0.6 m door with 3 cm to spare
@@ -25,7 +29,7 @@ from schemas import NavState
 from services.runtime.config import BehaviorConfig, RobotConfig
 
 from . import kernels
-from .common import EPS, clearances
+from .common import EPS, clearances, pursuit_point
 
 #: how far along the path (m) the progress search looks beyond the last projection, and before it
 SEARCH_AHEAD, SEARCH_BACK = 4.0, 0.5
@@ -84,7 +88,7 @@ class PlanTracker:
 
 @dataclass
 class GtmResult:
-    target: np.ndarray          # lookahead point, base frame
+    target: np.ndarray          # the point steered at (the lookahead point or short of it), base frame
     goal_direction: float       # bearing (base) of the path point front_trigger ahead: FSTM's theta_g
     check_path: np.ndarray      # what the robot is about to drive, base frame (M x 2), starts at (0, 0)
     blocked: bool               # a point is closer than the minimum clearance to check_path
@@ -233,6 +237,11 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
         check, shift = _shifted_clear(tracker, s, pose, pts, check, float(minimum), float(horizon), cfg)
         if shift != 0.0:
             target, blocked_at = check[1].copy(), math.inf
+    if shift == 0.0 and len(points):
+        # steer at the lookahead point only where the chord to it keeps the plan's clearance (a door
+        # approached at an angle: the chord cuts the jamb the plan rounds)
+        lead = np.vstack(([0.0, 0.0], to_frame(tracker.between(s, ahead), pose)))
+        target = pursuit_point(lead, pts, clearances(cfg, robot)[0])
     return GtmResult(target=target, goal_direction=math.atan2(goal_pt[1], goal_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
                      distance_left=tracker.length - s + offset, shift=shift)
