@@ -165,18 +165,22 @@ def _seg_dist(px, py, ax, ay, abx, aby, l2):
 
 
 @njit(cache=True, inline="always")
+def _seg_d2(rx, ry, abx, aby, l2):
+    """Squared distance to the segment 0 + t ab (l2 = max(|ab|^2, EPS^2)) of the point r relative to its start."""
+    t = (rx * abx + ry * aby) / l2
+    t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+    ex, ey = rx - t * abx, ry - t * aby
+    return ex * ex + ey * ey
+
+
+@njit(cache=True, inline="always")
 def _min_d2_to_polyline(x, y, path, m):
     """Least squared distance from (x, y) to the polyline ``path[:m]``."""
     best = np.inf
     for v in range(m - 1):
         ax, ay = path[v, 0], path[v, 1]
         abx, aby = path[v + 1, 0] - ax, path[v + 1, 1] - ay
-        l2 = max(abx * abx + aby * aby, EPS * EPS)
-        rx, ry = x - ax, y - ay
-        t = (rx * abx + ry * aby) / l2
-        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-        ex, ey = rx - t * abx, ry - t * aby
-        d2 = ex * ex + ey * ey
+        d2 = _seg_d2(x - ax, y - ay, abx, aby, max(abx * abx + aby * aby, EPS * EPS))
         if d2 < best:
             best = d2
     return best
@@ -195,11 +199,7 @@ def _least_to_segment(points, ax, ay, bx, by, cap):
         x, y = points[i, 0], points[i, 1]
         if x < lox or x > hix or y < loy or y > hiy:
             continue
-        rx, ry = x - ax, y - ay
-        t = (rx * abx + ry * aby) / l2
-        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-        ex, ey = rx - t * abx, ry - t * aby
-        d2 = ex * ex + ey * ey
+        d2 = _seg_d2(x - ax, y - ay, abx, aby, l2)
         if d2 < best:
             best = d2
     return math.sqrt(best)
