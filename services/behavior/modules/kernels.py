@@ -1,7 +1,7 @@
 """The loops of a behavior cycle, compiled with numba: FSTM's distance histogram (step 1 of
 ``fstm.py``), gap positions (step 3) and path adjustment (step 5) with its final check, GTM's projection
-on the path and blocking check, the pursuit point of FSTM's and GTM's paths, the front distance, the filter of non-finite points, the nearest point ahead,
-and CFM's lateral points and wall length.
+on the path and blocking check, the pursuit point of FSTM's and GTM's paths, the front distance, the
+filter of non-finite points, the nearest point ahead, and CFM's lateral points and wall length.
 
 The math is stated once, in the docstrings of ``fstm.py``, ``gtm.py``, ``cfm.py`` and ``common.py``,
 whose wrappers are the only callers; these are plain loops over the points (no numpy call per step: a
