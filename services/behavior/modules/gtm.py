@@ -82,8 +82,11 @@ class PlanTracker:
     def between(self, s0: float, s1: float) -> np.ndarray:
         """The path from arc length s0 to s1 (interpolated ends) as M x 2, map frame."""
         s0, s1 = min(max(s0, 0.0), self.length), min(max(s1, 0.0), self.length)
-        inner = self.xy[(self.s > s0) & (self.s < s1)]
-        return np.vstack((self.point_at(s0), inner, self.point_at(s1)))
+        return np.vstack((self.point_at(s0), self.inner(s0, s1), self.point_at(s1)))
+
+    def inner(self, s0: float, s1: float) -> np.ndarray:
+        """The vertices strictly between arc lengths s0 and s1 (K x 2, map frame; ``s`` increases)."""
+        return self.xy[int(np.searchsorted(self.s, s0, side="right")):int(np.searchsorted(self.s, s1, side="left"))]
 
 
 @dataclass
@@ -221,7 +224,7 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
     rows = [(0.0, 0.0), target]
     if far > ahead + EPS:
         rows.append(target)
-        inner = tracker.xy[(tracker.s > ahead) & (tracker.s < far)]
+        inner = tracker.inner(ahead, far)
         if len(inner):
             rows.extend(to_frame(inner, pose))
         rows.append(far_pt)
@@ -240,8 +243,13 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
     if shift == 0.0 and len(points):
         # steer at the lookahead point only where the chord to it keeps the plan's clearance (a door
         # approached at an angle: the chord cuts the jamb the plan rounds)
-        lead = np.vstack(([0.0, 0.0], to_frame(tracker.between(s, ahead), pose)))
-        target = pursuit_point(lead, pts, clearances(cfg, robot)[0])
+        # the rows of vstack(([0, 0], to_frame(tracker.between(s, ahead)))), the last being target
+        lead = [(0.0, 0.0), _point_to_base(tracker.point_at(s), pose)]
+        inner = tracker.inner(s, ahead)
+        if len(inner):
+            lead.extend(to_frame(inner, pose))
+        lead.append(target)
+        target = pursuit_point(np.array(lead), pts, clearances(cfg, robot)[0])
     return GtmResult(target=target, goal_direction=math.atan2(goal_pt[1], goal_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
                      distance_left=tracker.length - s + offset, shift=shift)
