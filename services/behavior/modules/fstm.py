@@ -57,7 +57,7 @@ from . import kernels
 from .common import clearances, cluster_distance, pursuit_point
 
 _TWO_PI = 2.0 * math.pi
-SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
+SLACK = kernels.SLACK  # m of clearance shortfall taken as rounding, not as a collision (the kernels' own)
 
 
 @dataclass

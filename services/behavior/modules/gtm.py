@@ -229,7 +229,7 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
             rows.extend(to_frame(inner, pose))
         rows.append(far_pt)
     check = np.array(rows)
-    _, minimum = clearances(cfg, robot)
+    preferred, minimum = clearances(cfg, robot)
     # the nearest point closer than the minimum clearance to the check path (a point already closer than
     # that to the robot only counts if the path brings the robot nearer to it), among
     # those within the horizon (+ the clearance) of the robot; compiled (kernels.blocked_at)
@@ -242,14 +242,14 @@ def goal_tracking(tracker: PlanTracker, pose: tuple[float, float, float], points
             target, blocked_at = check[1].copy(), math.inf
     if shift == 0.0 and len(points):
         # steer at the lookahead point only where the chord to it keeps the plan's clearance (a door
-        # approached at an angle: the chord cuts the jamb the plan rounds)
-        # the rows of vstack(([0, 0], to_frame(tracker.between(s, ahead)))), the last being target
+        # approached at an angle: the chord cuts the jamb the plan rounds); the plan from the robot is
+        # the rows of vstack(([0, 0], to_frame(tracker.between(s, ahead)))), built from what is at hand
         lead = [(0.0, 0.0), _point_to_base(tracker.point_at(s), pose)]
         inner = tracker.inner(s, ahead)
         if len(inner):
             lead.extend(to_frame(inner, pose))
         lead.append(target)
-        target = pursuit_point(np.array(lead), pts, clearances(cfg, robot)[0])
+        target = pursuit_point(np.array(lead), pts, preferred)
     return GtmResult(target=target, goal_direction=math.atan2(goal_pt[1], goal_pt[0]), check_path=check,
                      blocked=blocked_at < math.inf, blocked_at=blocked_at,
                      distance_left=tracker.length - s + offset, shift=shift)

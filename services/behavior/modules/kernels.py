@@ -22,7 +22,7 @@ from numba import njit
 from navlib import footprint
 
 EPS = 1e-6
-SLACK = 0.002
+SLACK = 0.002          # m of clearance shortfall taken as rounding, not as a collision
 
 #: adjust_path outcomes (``status`` of :func:`adjust_path`)
 OK, GOAL_INSIDE, PASSAGE, CANNOT_CLEAR, NO_PATH, LEFT_REGION = 0, 1, 2, 3, 4, 5
